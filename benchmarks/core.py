@@ -1,0 +1,164 @@
+"""Throughput of the simulator-core kernels and of the core step, against batch size.
+
+Usage::
+
+    python -m benchmarks.core                 # CPU defaults (quick)
+    python -m benchmarks.core --batches 1024 4096 16384 --steps 32   # on a GPU
+
+Prints one row per measurement and appends them to ``benchmarks/results/core.md`` and
+``core.jsonl`` (with command, commit and device). The grid is a procedural house of
+``--grid`` x ``--grid`` cells (default 250, the issue's target size). Each measurement compiles
+first (``compile_seconds``) and reports the steady state; the core step is timed inside one
+``lax.scan`` over ``--steps`` steps, so Python overhead is not part of the figure.
+
+Baselines in the same run: the full-grid wavefront (``distance_field``) against the bounded
+one the heuristic module uses, and each variant of both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled
+from jaxcam import core, geodesic, heuristic, kinematics, mapping, sensors
+from jaxcam.config import CoreConfig, MapConfig
+from jaxcam.scenes import procgen_split
+
+COLUMNS = ["benchmark", "variant", "num_envs", "grid", "steps_per_second", "us_per_env_step", "compile_seconds",
+           "device_memory_mb"]
+
+
+def _scene_batch(grid: int, num_envs: int, num_scenes: int = 8):
+    bank = procgen_split("test", num_scenes, grid, grid)
+    occupancy = np.asarray(bank.occupancy)
+    navigable = np.asarray(bank.navigable)
+    rng = np.random.default_rng(0)
+    scene_index = np.arange(num_envs) % num_scenes
+    positions = []
+    for index in scene_index:
+        rows, cols = np.nonzero(navigable[index])
+        pick = rng.integers(rows.size)
+        positions.append([(cols[pick] + 0.5) * bank.cell_size, (rows[pick] + 0.5) * bank.cell_size])
+    headings = rng.integers(0, 12, num_envs)
+    pose = kinematics.Pose(position=jnp.asarray(positions, jnp.float32), body_heading=jnp.asarray(headings, jnp.int32),
+                           camera_heading=jnp.asarray(headings, jnp.int32))
+    return jnp.asarray(occupancy), jnp.asarray(scene_index, jnp.int32), pose
+
+
+def _record(writer, benchmark, variant, num_envs, grid, evaluations, seconds, compile_seconds):
+    rate = evaluations / seconds
+    memory = device_memory_bytes()
+    writer.add(benchmark=benchmark, variant=variant, num_envs=num_envs, grid=f"{grid}x{grid}",
+               steps_per_second=rate, us_per_env_step=1e6 / rate, compile_seconds=compile_seconds,
+               device_memory_mb=None if memory is None else memory / 2**20)
+
+
+def bench_core_step(writer, grid, num_envs, steps, config: CoreConfig, variant: str):
+    occupancy_bank, scene_index, pose = _scene_batch(grid, num_envs)
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+
+    def initial(occupancy_index, one_pose, key):
+        return core.initial_state(occupancy_bank[occupancy_index], one_pose, key, config)
+
+    state = jax.jit(jax.vmap(initial))(scene_index, pose, keys)
+
+    def one_env(bank, occupancy_index, env_state, key):
+        action_key, camera_key, map_key = jax.random.split(key, 3)
+        # Forward-biased random walk so the agent keeps seeing new space.
+        navigation = jnp.where(jax.random.uniform(action_key) < 0.6, 0, jax.random.randint(action_key, (), 1, 3))
+        camera = jax.random.randint(camera_key, (), 0, 3)
+        new_state, output = core.core_step(bank[occupancy_index], env_state, navigation, camera,
+                                           navigation, map_key, config)
+        # Every output feeds the result, so XLA cannot drop a kernel as dead code.
+        summary = (output.explored_area + output.heuristic.theta_star + output.depths.sum()
+                   + output.collided + output.motor_moved)
+        return new_state, summary
+
+    @jax.jit
+    def rollout(bank, env_state, key):
+        def body(carry, step_key):
+            carry, summary = jax.vmap(lambda i, s, k: one_env(bank, i, s, k))(
+                scene_index, carry, jax.random.split(step_key, num_envs))
+            return carry, summary.mean()
+
+        return jax.lax.scan(body, env_state, jax.random.split(key, steps))
+
+    compile_seconds, seconds = time_compiled(rollout, (occupancy_bank, state, jax.random.PRNGKey(1)))
+    _record(writer, "core_step", variant, num_envs, grid, num_envs * steps, seconds, compile_seconds)
+
+
+def bench_kernels(writer, grid, num_envs, config: CoreConfig):
+    occupancy_bank, scene_index, pose = _scene_batch(grid, num_envs)
+    occupancy = occupancy_bank[scene_index]
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+    depths = jax.jit(jax.vmap(lambda occ, p: sensors.depth_scan(occ, p, config)))(occupancy, pose)
+    global_map = jax.jit(jax.vmap(lambda occ, p, d, k: mapping.update_global_map(
+        occ, jnp.zeros(occ.shape, jnp.uint8), p, d, k, config)))(occupancy, pose, depths, keys)
+
+    def run(name, variant, function, *arguments):
+        compile_seconds, seconds = time_compiled(jax.jit(jax.vmap(function)), arguments)
+        _record(writer, name, variant, num_envs, grid, num_envs, seconds, compile_seconds)
+
+    angles_of = functools.partial(sensors.scan_angles, sensor_config=config.sensor, world_config=config.world)
+    run("cast_rays", f"{config.sensor.num_rays} rays",
+        lambda occ, p: sensors.cast_rays(occ, p.position, angles_of(p.camera_heading), config.world.cell_size,
+                                         config.sensor.max_depth), occupancy, pose)
+    run("kinematics", "step_pose FORWARD",
+        lambda occ, p: kinematics.step_pose(occ, p, 0, 0, config.world), occupancy, pose)
+    for mapper in ("depth", "anticipated", "noisy"):
+        mapper_config = config.replace(map=MapConfig(mapper=mapper))
+        run("update_global_map", mapper,
+            lambda occ, m, p, d, k, c=mapper_config: mapping.update_global_map_with_gain(occ, m, p, d, k, c),
+            occupancy, global_map, pose, depths, keys)
+    run("egocentric_crop", "125 -> 50",
+        lambda m, p: mapping.network_crop(m, p.position, p.camera_heading, config), global_map, pose)
+    run("heuristic_direction", "default",
+        lambda m, p: heuristic.heuristic_direction(m, p, 0, config), global_map, pose)
+    radius = int(np.ceil(config.heuristic.gamma / config.world.cell_size))
+    free = jax.jit(jax.vmap(lambda m: geodesic.built_map_free(m, config.world.agent_radius,
+                                                              config.world.cell_size)))(global_map)
+    cells = jnp.floor(pose.position[:, ::-1] / config.world.cell_size).astype(jnp.int32)
+    for method in geodesic.BOUNDED_METHODS:
+        run("bounded_wavefront", f"{method} R={radius}",
+            lambda f, c, m=method: geodesic.bounded_distance_field(f, c, radius, config.world.cell_size, method=m),
+            free, cells)
+    # The full-grid wavefront is the baseline the bounded kernel replaces: a few envs suffice.
+    full_envs = min(num_envs, 16)
+    for method in geodesic.DISTANCE_METHODS:
+        sources = jax.vmap(lambda c: jnp.zeros((grid, grid), bool).at[c[0], c[1]].set(True))(cells[:full_envs])
+        compile_seconds, seconds = time_compiled(
+            jax.jit(jax.vmap(lambda f, s, m=method: geodesic.distance_field(f, s, config.world.cell_size, method=m))),
+            (free[:full_envs], sources))
+        _record(writer, "full_wavefront", method, full_envs, grid, full_envs, seconds, compile_seconds)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--grid", type=int, default=250, help="grid side in cells (default 250)")
+    parser.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64, 256, 1024],
+                        help="numbers of environments for the core step")
+    parser.add_argument("--kernel-batch", type=int, default=256, help="environments for the kernel table")
+    parser.add_argument("--steps", type=int, default=16, help="steps per timed rollout of the core step")
+    parser.add_argument("--skip-kernels", action="store_true", help="time only the core step")
+    parser.add_argument("--mappers", nargs="+", default=["depth"], help="mappers for the core step")
+    arguments = parser.parse_args(argv)
+    writer = ResultWriter("core", COLUMNS)
+    writer.header()
+    config = CoreConfig().validate()
+    if not arguments.skip_kernels:
+        bench_kernels(writer, arguments.grid, arguments.kernel_batch, config)
+    for mapper in arguments.mappers:
+        mapper_config = config.replace(map=MapConfig(mapper=mapper))
+        for num_envs in arguments.batches:
+            bench_core_step(writer, arguments.grid, num_envs, arguments.steps, mapper_config, f"mapper={mapper}")
+    markdown, _ = writer.write()
+    print(f"written to {markdown}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,146 @@
+"""Shared timing and result-writing for the benchmark scripts.
+
+A measurement compiles a jitted function once (timed apart as ``compile_seconds``), then runs
+it repeatedly on the same inputs until a minimum wall time has passed and reports the
+steady-state rate. Results are printed as a table and appended to
+``benchmarks/results/<name>.md`` and ``<name>.jsonl`` together with the command, the commit
+and the machine, so every number in the repository says where it came from.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+
+RESULTS_DIRECTORY = Path(__file__).resolve().parent / "results"
+
+
+def commit() -> str:
+    """The current git commit (with '+dirty' when the tree has changes), or 'unknown'."""
+    try:
+        root = Path(__file__).resolve().parent.parent
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True
+        ).stdout.strip()
+        return head + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return os.environ.get("JAXCAM_COMMIT", "unknown")
+
+
+def device_description() -> str:
+    """Which accelerator (or CPU, with its core count) the measurement ran on."""
+    device = jax.devices()[0]
+    if device.platform == "cpu":
+        return f"cpu ({os.cpu_count()} cores, {platform.processor() or platform.machine()})"
+    return f"{device.platform} ({device.device_kind})"
+
+
+def command_line() -> str:
+    return " ".join(shlex.quote(part) for part in ["python", "-m", _module_name(), *sys.argv[1:]])
+
+
+def _module_name() -> str:
+    main = sys.modules.get("__main__")
+    spec = getattr(main, "__spec__", None)
+    return spec.name if spec is not None else sys.argv[0]
+
+
+def block(tree):
+    return jax.tree_util.tree_map(lambda leaf: leaf.block_until_ready(), tree)
+
+
+def time_compiled(function: Callable, arguments: tuple, minimum_seconds: float = 1.0, minimum_calls: int = 3):
+    """Compile ``function`` on ``arguments`` and time steady-state calls.
+
+    Returns ``(compile_seconds, seconds_per_call)``. ``function`` must be jitted; the first
+    call (tracing + compilation + one run) is timed on its own.
+    """
+    start = time.perf_counter()
+    block(function(*arguments))
+    compile_seconds = time.perf_counter() - start
+    calls = 0
+    start = time.perf_counter()
+    while True:
+        block(function(*arguments))
+        calls += 1
+        elapsed = time.perf_counter() - start
+        if calls >= minimum_calls and elapsed >= minimum_seconds:
+            return compile_seconds, elapsed / calls
+
+
+def device_memory_bytes() -> int | None:
+    """Peak bytes in use on the first device, where the backend reports it (GPU), else None."""
+    stats = jax.devices()[0].memory_stats() if hasattr(jax.devices()[0], "memory_stats") else None
+    if not stats:
+        return None
+    return int(stats.get("peak_bytes_in_use", stats.get("bytes_in_use", 0)))
+
+
+class ResultWriter:
+    """Collects records, prints them as a table and writes markdown + JSON lines."""
+
+    def __init__(self, name: str, columns: list[str]):
+        self.name = name
+        self.columns = columns
+        self.records: list[dict] = []
+        self.context = {
+            "commit": commit(),
+            "device": device_description(),
+            "command": command_line(),
+            "jax": jax.__version__,
+            "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        }
+
+    def add(self, **record) -> dict:
+        full = {**record, "commit": self.context["commit"], "device": self.context["device"],
+                "command": self.context["command"]}
+        self.records.append(full)
+        print(" | ".join(_format(full.get(column)) for column in self.columns), flush=True)
+        return full
+
+    def header(self) -> None:
+        print(f"# {self.name}: {self.context['device']}, jax {self.context['jax']}, commit {self.context['commit']}")
+        print(" | ".join(self.columns), flush=True)
+
+    def write(self, directory: Path = RESULTS_DIRECTORY) -> tuple[Path, Path]:
+        directory.mkdir(parents=True, exist_ok=True)
+        markdown = directory / f"{self.name}.md"
+        jsonl = directory / f"{self.name}.jsonl"
+        lines = [
+            f"## {self.context['date']}: {self.context['device']}",
+            "",
+            f"Command: `{self.context['command']}`; commit `{self.context['commit']}`; jax {self.context['jax']}.",
+            "",
+            "| " + " | ".join(self.columns) + " |",
+            "|" + "---|" * len(self.columns),
+        ]
+        lines += ["| " + " | ".join(_format(record.get(c)) for c in self.columns) + " |" for record in self.records]
+        with markdown.open("a") as handle:
+            handle.write("\n".join(lines) + "\n\n")
+        with jsonl.open("a") as handle:
+            for record in self.records:
+                handle.write(json.dumps(record) + "\n")
+        return markdown, jsonl
+
+
+def _format(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if value >= 100:
+            return f"{value:,.0f}"
+        return f"{value:.3g}"
+    return str(value)

@@ -1,0 +1,56 @@
+"""The planner rows of the paper's Table 3 (and the oracle's budget curve) on our scenes.
+
+Command (GPU recommended; on 2 CPU cores use --num-episodes 50 --seeds 0)::
+
+    python -m experiments.planner_table --family houseexpo --out experiments/results/table3_houseexpo
+    python -m experiments.planner_table --family transfer --out experiments/results/table3_transfer
+
+Scores ``oracle+fixed`` and ``occant``/``fbe`` with the fixed, random, swing and heuristic
+cameras on the shipped 3-ON test set over 5 seeds, writing OUT.md / OUT.json after every
+agent (so a cut-off run keeps what it finished) and OUT.png with the exploration curves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from jaxcam import episodes as episode_module
+from jaxcam.agents import Agent
+from jaxcam.evaluate import DEFAULT_SEEDS, episode_set_for, evaluate_agent, write_results
+from jaxcam.viz import curves_figure
+
+AGENTS = ["oracle+fixed"] + [f"{nav}+{cam}" for nav in ("occant", "fbe") for cam in ("fixed", "random", "swing",
+                                                                                    "heuristic")]
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", default="houseexpo")
+    parser.add_argument("--split", default="test")
+    parser.add_argument("--num-goals", type=int, default=3)
+    parser.add_argument("--agents", nargs="+", default=AGENTS)
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS))
+    parser.add_argument("--num-episodes", type=int, default=None)
+    parser.add_argument("--batch-size", type=int, default=5000)
+    parser.add_argument("--out", required=True)
+    arguments = parser.parse_args(argv)
+    command = "python -m experiments.planner_table " + " ".join(sys.argv[1:] if argv is None else argv)
+    episode_set = episode_set_for(arguments.family, arguments.split, arguments.num_goals)
+    if arguments.num_episodes:
+        episode_set = episode_module.subset(episode_set, arguments.num_episodes)
+    out = Path(arguments.out)
+    summaries = []
+    for name in arguments.agents:
+        summary = evaluate_agent(Agent.parse(name), arguments.family, arguments.split, episode_set,
+                                 tuple(arguments.seeds), batch_size=arguments.batch_size, progress=False)
+        summaries.append(summary)
+        print(json.dumps({k: v for k, v in summary.items() if k != "curves"}), flush=True)
+        write_results(summaries, out, command)
+        curves_figure(summaries, out.with_suffix(".png"))
+
+
+if __name__ == "__main__":
+    main()

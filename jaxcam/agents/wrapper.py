@@ -1,0 +1,104 @@
+"""Env + planner as an env whose only action is the camera's (DESIGN: composition).
+
+``PlannerCameraEnv(env, "occant")`` runs the navigation planner inside the step: the body
+executes the action the planner chose on the previous step, the planner then plans on the
+new map, and the observation carries that *upcoming* navigation action, so a camera policy
+(rule-based or learned with the generic PPO) knows where the body goes next. The reward is the
+camera's exploration reward (SPEC 7, Eq. 1); the navigation reward stays in ``info``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxcam import heuristic, kinematics, spaces
+from jaxcam.agents.planners import MAPPER_OF, NAVIGATION_POLICIES, PlannerState, initial_planner_state, plan
+from jaxcam.config import AgentConfig, heading_radians
+from jaxcam.env import EnvParams, EnvState, MultiON
+
+
+@struct.dataclass
+class PlannerEnvState:
+    env: EnvState
+    planner: PlannerState
+    upcoming_navigation_action: jax.Array  # int32
+
+
+class PlannerCameraEnv:
+    """gymnax-style env: ``step(key, state, camera_action, params)``."""
+
+    def __init__(self, env: MultiON, navigation: str, agent_config: AgentConfig = AgentConfig()):
+        if navigation not in NAVIGATION_POLICIES:
+            raise ValueError(f"unknown navigation policy {navigation!r}; use one of {', '.join(NAVIGATION_POLICIES)}")
+        mapper = env.config.core.map.mapper
+        if navigation != "oracle" and mapper != MAPPER_OF[navigation] and not (navigation == "occant"
+                                                                               and mapper == "noisy"):
+            raise ValueError(f"the {navigation} planner needs the {MAPPER_OF[navigation]!r} mapper, the env uses "
+                             f"{mapper!r}; make the env with mapper={MAPPER_OF[navigation]!r}")
+        agent_config.validate()
+        self.env = env
+        self.navigation = navigation
+        self.agent_config = agent_config
+
+    @property
+    def config(self):
+        return self.env.config
+
+    def action_space(self, params: EnvParams | None = None) -> spaces.Discrete:
+        return spaces.Discrete(kinematics.NUM_CAMERA_ACTIONS)
+
+    def observation_space(self, params: EnvParams) -> spaces.Dict:
+        observation = dict(self.env.observation_space(params).spaces)
+        heading_count = self.env.config.core.world.heading_count
+        observation["upcoming_navigation_action"] = spaces.Discrete(kinematics.NUM_NAVIGATION_ACTIONS)
+        observation["camera_relative_heading"] = spaces.Discrete(heading_count)
+        observation["heuristic_relative_angle"] = spaces.Box(-jnp.pi, jnp.pi, (), jnp.float32)
+        return spaces.Dict(observation)
+
+    def reset(self, key: jax.Array, params: EnvParams):
+        episode_index = jax.random.randint(key, (), 0, params.episodes.num_episodes, dtype=jnp.int32)
+        return self.reset_to_episode(key, params, episode_index)
+
+    def reset_to_episode(self, key: jax.Array, params: EnvParams, episode_index):
+        _, env_state = self.env.reset_to_episode(key, params, episode_index)
+        planner_state = initial_planner_state(env_state.global_map.shape)
+        planner_state, upcoming = self._plan(planner_state, env_state, params, episode_start=jnp.bool_(True),
+                                             collided=jnp.bool_(False))
+        core = self.env.config.core
+        result = heuristic.heuristic_direction(env_state.global_map, env_state.pose, upcoming, core)
+        env_state = env_state.replace(heuristic=result, angle_to_heuristic=self.env._angle_to_heuristic(
+            env_state.pose, result))
+        state = PlannerEnvState(env=env_state, planner=planner_state, upcoming_navigation_action=upcoming)
+        return self.observation(state, params), state
+
+    def step(self, key: jax.Array, state: PlannerEnvState, camera_action, params: EnvParams):
+        action = jnp.stack([state.upcoming_navigation_action, jnp.asarray(camera_action, jnp.int32)])
+        env_state, transition = self.env.transition(key, state.env, action, params)
+        planner_state, upcoming = self._plan(state.planner, env_state, params, episode_start=env_state.time == 0,
+                                             collided=transition.collided)
+        _, env_state, _, terminated, truncated, info = self.env.complete(env_state, transition, upcoming, params)
+        new_state = PlannerEnvState(env=env_state, planner=planner_state, upcoming_navigation_action=upcoming)
+        info = {**info, "navigation_action": action[0]}
+        return self.observation(new_state, params), new_state, info["camera_reward"], terminated, truncated, info
+
+    def observation(self, state: PlannerEnvState, params: EnvParams) -> dict:
+        observation = self.env.observation(state.env, params)
+        world = self.env.config.core.world
+        pose = state.env.pose
+        camera_angle = heading_radians(pose.camera_heading.astype(jnp.float32), world)
+        relative_angle = jnp.mod(state.env.heuristic.theta_star - camera_angle + jnp.pi, 2 * jnp.pi) - jnp.pi
+        observation["upcoming_navigation_action"] = state.upcoming_navigation_action
+        observation["camera_relative_heading"] = kinematics.relative_camera_heading(pose, world)
+        observation["heuristic_relative_angle"] = relative_angle.astype(jnp.float32)
+        return observation
+
+    def _plan(self, planner_state, env_state: EnvState, params: EnvParams, episode_start, collided):
+        goal_seen = env_state.goals_seen[env_state.goal_index]
+        return plan(
+            self.navigation, planner_state, env_state.global_map, env_state.pose, env_state.episode_index,
+            env_state.goal_index, goal_seen, episode_start, collided, params.episodes,
+            params.scenes.occupancy[params.episodes.scene_index[env_state.episode_index]], self.env.config.core,
+            self.agent_config,
+        )

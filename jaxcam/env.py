@@ -1,0 +1,370 @@
+"""The MultiON active-camera environment, gymnax 1.x style (SPEC 3, 7, 10, 12).
+
+One environment is an agent in a scene of the ``SceneBank`` playing one episode of the
+``EpisodeBank``: reach N coloured goals in order, FOUND called by the oracle within 1.5 m of
+geodesic distance, 500 steps at most. The action is the pair (navigation, camera); the step
+returns both SPEC 7 rewards in ``info`` and, as ``reward``, the one the config names.
+
+Auto-reset is folded into the step rather than computed as a second branch: the step decides
+``done`` from the move alone (FOUND and the budget need only the new pose), swaps in the next
+episode's start pose and an empty map where done, and then senses and maps *once* from
+whichever pose is current. Under ``vmap`` a separate reset branch would run the sensor and the
+mapper twice per step for every env. The price: on the final step of an episode the camera
+reward has no area or heuristic term (the new view belongs to the next episode); only the turn
+penalty is paid.
+
+Scenes and episodes (with their ground-truth goal distance fields) live in ``EnvParams`` as
+device arrays that every env indexes; state per env is the pose, the built map and counters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxcam import heuristic, kinematics, mapping, sensors, spaces
+from jaxcam.config import CoreConfig, EpisodeConfig, _require, heading_radians
+from jaxcam.episodes import EpisodeBank, cell_centres
+from jaxcam.metrics import EpisodeMetrics, episode_metrics
+from jaxcam.rewards import angle_between, camera_reward, navigation_reward
+from jaxcam.scenes.bank import SceneBank
+
+REWARDS = ("joint", "camera", "navigation")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Static (shape-determining or compiled-in) choices of the environment."""
+
+    core: CoreConfig = field(default_factory=CoreConfig)
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    observe_rgbd: bool = False  # render the RGB-D image (end-to-end agents)
+    observe_object_map: bool = False  # egocentric map of the goals seen so far (MultiON agent)
+    reward: str = "joint"  # which SPEC 7 reward `step` returns: joint (sum), camera, navigation
+    auto_reset: bool = True  # start a new random episode when one ends (training)
+
+    def validate(self) -> EnvConfig:
+        self.core.validate()
+        self.episode.validate()
+        _require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
+        return self
+
+    def replace(self, **changes) -> EnvConfig:
+        return dataclasses.replace(self, **changes)
+
+
+@struct.dataclass
+class EnvParams:
+    """Traced parameters: the data banks and the reward scales (changing them never recompiles)."""
+
+    scenes: SceneBank
+    episodes: EpisodeBank
+    heuristic_scale: float = 10.0  # alpha of Eq. 1
+    area_scale: float = 1.0  # beta of Eq. 1
+    turn_penalty: float = 1.0  # paid when the camera motor moves (0 = ablation without it)
+    step_penalty: float = 0.01  # MultiON (ref)
+    goal_reward: float = 3.0  # per goal found (ref)
+    finish_reward: float = 3.0  # on finishing (ref)
+
+
+@struct.dataclass
+class EnvState:
+    """Per-environment state (the banks are in the params)."""
+
+    pose: kinematics.Pose
+    global_map: jax.Array  # uint8[H, W]: 0 unexplored, 1 free, 2 occupied
+    explored_area: jax.Array  # float32 m^2
+    episode_index: jax.Array  # int32
+    time: jax.Array  # int32: steps taken in this episode
+    goal_index: jax.Array  # int32: the current goal (== goals found so far)
+    goals_seen: jax.Array  # bool[N]: goal ever visible to the camera
+    goal_distance: jax.Array  # float32: ground-truth geodesic metres to the current goal
+    path_length: jax.Array  # float32 metres travelled
+    path_length_at_found: jax.Array  # float32[N]
+    motor_steps: jax.Array  # int32: steps in which the camera motor moved
+    angle_to_heuristic: jax.Array  # float32 radians between camera and theta*
+    heuristic: heuristic.HeuristicResult
+    previous_action: jax.Array  # int32[2] (navigation, camera)
+    mapper_key: jax.Array  # PRNG key of the episode: the noisy mapper's errors stay put within it
+
+
+@struct.dataclass
+class Transition:
+    """What the move part of a step found out, handed to the observation part."""
+
+    navigation_reward: jax.Array
+    motor_moved: jax.Array
+    collided: jax.Array
+    found: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    metrics: EpisodeMetrics  # of the episode that ended (meaningful where done)
+    motor_use: jax.Array  # share of steps with motor motion in the episode that ended
+    episode_length: jax.Array  # steps of the episode that ended
+    previous_angle_to_heuristic: jax.Array
+    previous_explored_area: jax.Array
+    all_goals_seen: jax.Array  # of the episode that ended
+
+
+def _cell(position, cell_size, shape):
+    cell = jnp.floor(jnp.asarray(position)[::-1] / cell_size).astype(jnp.int32)
+    return jnp.clip(cell, 0, jnp.array(shape, jnp.int32) - 1)
+
+
+class MultiON:
+    """MultiON with an active camera. ``reset(key, params)``, ``step(key, state, action, params)``."""
+
+    def __init__(self, config: EnvConfig = EnvConfig()):
+        self.config = config.validate()
+
+    # ------------------------------------------------------------------ gymnax surface
+    @property
+    def name(self) -> str:
+        return "MultiON"
+
+    @property
+    def num_actions(self) -> tuple[int, int]:
+        return (kinematics.NUM_NAVIGATION_ACTIONS, kinematics.NUM_CAMERA_ACTIONS)
+
+    def action_space(self, params: EnvParams | None = None) -> spaces.MultiDiscrete:
+        return spaces.MultiDiscrete(self.num_actions)
+
+    def observation_space(self, params: EnvParams) -> spaces.Dict:
+        core = self.config.core
+        crop = core.map.network_crop_size
+        observation = {
+            "map": spaces.Box(0, 2, (crop, crop), jnp.uint8),
+            "heuristic_direction": spaces.Discrete(core.heuristic.direction_bins),
+            "goal": spaces.Discrete(self.config.episode.num_colors),
+            "previous_action": spaces.MultiDiscrete(self.num_actions),
+        }
+        if self.config.observe_rgbd:
+            height, width = core.sensor.image_height, core.sensor.image_width
+            observation["rgb"] = spaces.Box(0, 255, (height, width, 3), jnp.uint8)
+            observation["depth"] = spaces.Box(core.sensor.min_depth, core.sensor.max_depth, (height, width),
+                                              jnp.float32)
+        if self.config.observe_object_map:
+            observation["object_map"] = spaces.Box(0, self.config.episode.num_colors, (crop, crop), jnp.uint8)
+        return spaces.Dict(observation)
+
+    def reset(self, key: jax.Array, params: EnvParams) -> tuple[dict, EnvState]:
+        """Start a random episode of the bank."""
+        episode_index = jax.random.randint(key, (), 0, params.episodes.num_episodes, dtype=jnp.int32)
+        return self.reset_to_episode(key, params, episode_index)
+
+    def reset_to_episode(self, key: jax.Array, params: EnvParams, episode_index) -> tuple[dict, EnvState]:
+        """Start episode ``episode_index`` of the bank (evaluation sweeps use this)."""
+        state = self._blank_state(params, jnp.asarray(episode_index, jnp.int32), key)
+        state = self._sense(state, params)
+        heuristic_result = heuristic.heuristic_direction(state.global_map, state.pose, kinematics.FORWARD,
+                                                         self.config.core)
+        state = state.replace(heuristic=heuristic_result,
+                              angle_to_heuristic=self._angle_to_heuristic(state.pose, heuristic_result))
+        return self.observation(state, params), state
+
+    def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams):
+        """One joint action ``int32[2]`` (navigation, camera).
+
+        Returns (obs, state, reward, terminated, truncated, info).
+        """
+        state, transition = self.transition(key, state, action, params)
+        return self.complete(state, transition, kinematics.FORWARD, params)
+
+    # ------------------------------------------------------------------ the two halves of a step
+    def transition(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams):
+        """Move, score the move, fold in the reset, then sense and map from the current pose.
+
+        Planner wrappers call this, plan on the new map, then call ``complete`` with their
+        upcoming navigation action (the heuristic module needs it).
+        """
+        config = self.config
+        world = config.core.world
+        action = jnp.asarray(action, jnp.int32)
+        navigation_action, camera_action = action[0], action[1]
+        occupancy = params.scenes.occupancy[params.episodes.scene_index[state.episode_index]]
+        pose, collided, motor_moved = kinematics.step_pose(occupancy, state.pose, navigation_action, camera_action,
+                                                           world)
+        path_length = state.path_length + jnp.linalg.norm(pose.position - state.pose.position)
+        goal_distance = self._goal_distance(params, state.episode_index, state.goal_index, pose.position)
+        found = goal_distance <= config.episode.found_distance
+        last_goal = state.goal_index == config.episode.num_goals - 1
+        terminated = found & last_goal
+        time = state.time + 1
+        truncated = (time >= world.step_budget) & ~terminated
+        done = terminated | truncated
+        reward = navigation_reward(
+            state.goal_distance, goal_distance, found, terminated,
+            params.step_penalty, params.goal_reward, params.finish_reward,
+        )
+        path_length_at_found = jnp.where(
+            found & (jnp.arange(config.episode.num_goals) == state.goal_index), path_length,
+            state.path_length_at_found,
+        )
+        goals_found = state.goal_index + found.astype(jnp.int32)
+        motor_steps = state.motor_steps + motor_moved.astype(jnp.int32)
+        metrics = episode_metrics(goals_found, params.episodes.leg_distances[state.episode_index],
+                                  path_length_at_found)
+        goal_index = jnp.minimum(goals_found, config.episode.num_goals - 1)
+        next_goal_distance = jnp.where(
+            found, self._goal_distance(params, state.episode_index, goal_index, pose.position), goal_distance
+        )
+        moved = state.replace(
+            pose=pose, time=time, goal_index=goal_index, goal_distance=next_goal_distance, path_length=path_length,
+            path_length_at_found=path_length_at_found, motor_steps=motor_steps,
+            previous_action=action,
+        )
+        if config.auto_reset:
+            episode_key, mapper_key = jax.random.split(key)
+            next_episode = jax.random.randint(episode_key, (), 0, params.episodes.num_episodes, dtype=jnp.int32)
+            blank = self._blank_state(params, next_episode, mapper_key)
+            moved = jax.tree_util.tree_map(lambda fresh, current: jnp.where(done, fresh, current), blank, moved)
+        sensed = self._sense(moved, params)
+        transition = Transition(
+            navigation_reward=reward,
+            motor_moved=motor_moved,
+            collided=collided,
+            found=found,
+            terminated=terminated,
+            truncated=truncated,
+            metrics=metrics,
+            motor_use=motor_steps.astype(jnp.float32) / time.astype(jnp.float32),
+            episode_length=time,
+            previous_angle_to_heuristic=state.angle_to_heuristic,
+            previous_explored_area=state.explored_area,
+            all_goals_seen=jnp.all(state.goals_seen),
+        )
+        return sensed, transition
+
+    def complete(self, state: EnvState, transition: Transition, upcoming_navigation_action, params: EnvParams):
+        """Heuristic direction, camera reward, observation and info for a transitioned state."""
+        core = self.config.core
+        result = heuristic.heuristic_direction(state.global_map, state.pose, upcoming_navigation_action, core)
+        angle = self._angle_to_heuristic(state.pose, result)
+        done = transition.terminated | transition.truncated
+        # On the final step the new view belongs to the next episode: no area/heuristic term.
+        view_terms = jnp.where(done, 0.0, 1.0)
+        reward_camera = camera_reward(
+            transition.previous_angle_to_heuristic * view_terms, angle * view_terms,
+            transition.previous_explored_area * view_terms, state.explored_area * view_terms,
+            transition.motor_moved, params.heuristic_scale, params.area_scale, params.turn_penalty,
+        )
+        state = state.replace(heuristic=result, angle_to_heuristic=angle)
+        rewards = {
+            "joint": reward_camera + transition.navigation_reward,
+            "camera": reward_camera,
+            "navigation": transition.navigation_reward,
+        }
+        info = {
+            "camera_reward": reward_camera,
+            "navigation_reward": transition.navigation_reward,
+            "motor_moved": transition.motor_moved,
+            "collided": transition.collided,
+            "found": transition.found,
+            "done": done,
+            "success": transition.metrics.success,
+            "progress": transition.metrics.progress,
+            "spl": transition.metrics.spl,
+            "ppl": transition.metrics.ppl,
+            "motor_use": transition.motor_use,
+            "episode_length": transition.episode_length,
+            "all_goals_seen_at_end": transition.all_goals_seen,
+            "explored_area": state.explored_area,
+            "all_goals_seen": jnp.all(state.goals_seen),
+        }
+        reward = rewards[self.config.reward]
+        return self.observation(state, params), state, reward, transition.terminated, transition.truncated, info
+
+    # ------------------------------------------------------------------ pieces
+    def observation(self, state: EnvState, params: EnvParams) -> dict[str, Any]:
+        core = self.config.core
+        episode = state.episode_index
+        colors = params.episodes.goal_colors[episode]
+        observation = {
+            "map": mapping.network_crop(state.global_map, state.pose.position, state.pose.camera_heading, core),
+            "heuristic_direction": state.heuristic.relative_bin,
+            "goal": colors[state.goal_index],
+            "previous_action": state.previous_action,
+        }
+        if self.config.observe_rgbd or self.config.observe_object_map:
+            goal_positions = cell_centres(params.episodes.goal_cells[episode], core.world.cell_size)
+        if self.config.observe_rgbd:
+            occupancy = params.scenes.occupancy[params.episodes.scene_index[episode]]
+            # Goals already found are no longer drawn (MultiON removes them).
+            remaining = jnp.arange(self.config.episode.num_goals) >= state.goal_index
+            rgb, depth = sensors.render_rgbd(occupancy, state.pose, goal_positions, colors, remaining, core)
+            observation["rgb"] = rgb
+            observation["depth"] = depth
+        if self.config.observe_object_map:
+            observation["object_map"] = self._object_map(state, goal_positions, colors)
+        return observation
+
+    def _object_map(self, state: EnvState, goal_positions, colors):
+        """uint8[n, n]: colour index + 1 of every goal seen so far, in the egocentric crop's frame."""
+        core = self.config.core
+        size = core.map.network_crop_size
+        scale = core.map.network_crop_size / core.map.crop_size
+        centre = core.map.crop_size // 2
+        angle = heading_radians(state.pose.camera_heading.astype(jnp.float32), core.world)
+        offset = (goal_positions - state.pose.position) / core.world.cell_size
+        ahead = offset[:, 0] * jnp.cos(angle) + offset[:, 1] * jnp.sin(angle)
+        left = -offset[:, 0] * jnp.sin(angle) + offset[:, 1] * jnp.cos(angle)
+        rows = jnp.floor((centre - ahead + 0.5) * scale).astype(jnp.int32)
+        cols = jnp.floor((centre - left + 0.5) * scale).astype(jnp.int32)
+        inside = state.goals_seen & (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
+        values = jnp.where(inside, colors + 1, 0).astype(jnp.uint8)
+        empty = jnp.zeros((size, size), jnp.uint8)
+        return empty.at[jnp.clip(rows, 0, size - 1), jnp.clip(cols, 0, size - 1)].max(values)
+
+    def _angle_to_heuristic(self, pose, result):
+        camera_angle = heading_radians(pose.camera_heading.astype(jnp.float32), self.config.core.world)
+        return angle_between(camera_angle, result.theta_star)
+
+    def _goal_distance(self, params: EnvParams, episode_index, goal_index, position):
+        fields = params.episodes.goal_fields
+        cell = _cell(position, self.config.core.world.cell_size, fields.shape[-2:])
+        return fields[episode_index, goal_index, cell[0], cell[1]]
+
+    def _blank_state(self, params: EnvParams, episode_index, mapper_key) -> EnvState:
+        """The state at the start of an episode before the first observation."""
+        episodes = params.episodes
+        num_goals = self.config.episode.num_goals
+        heading = episodes.start_heading[episode_index]
+        pose = kinematics.Pose(position=episodes.start_position[episode_index], body_heading=heading,
+                               camera_heading=heading)
+        shape = params.scenes.occupancy.shape[1:]
+        zero = jnp.zeros((), jnp.float32)
+        return EnvState(
+            pose=pose,
+            global_map=jnp.zeros(shape, jnp.uint8),
+            explored_area=zero,
+            episode_index=episode_index,
+            time=jnp.zeros((), jnp.int32),
+            goal_index=jnp.zeros((), jnp.int32),
+            goals_seen=jnp.zeros(num_goals, bool),
+            goal_distance=self._goal_distance(params, episode_index, 0, pose.position),
+            path_length=zero,
+            path_length_at_found=jnp.zeros(num_goals, jnp.float32),
+            motor_steps=jnp.zeros((), jnp.int32),
+            angle_to_heuristic=zero,
+            heuristic=heuristic.empty_result(self.config.core),
+            previous_action=jnp.zeros(2, jnp.int32),
+            mapper_key=mapper_key,
+        )
+
+    def _sense(self, state: EnvState, params: EnvParams) -> EnvState:
+        """Depth scan, mapping and goal visibility from the state's pose."""
+        core = self.config.core
+        episode = state.episode_index
+        occupancy = params.scenes.occupancy[params.episodes.scene_index[episode]]
+        depths = sensors.depth_scan(occupancy, state.pose, core)
+        global_map, gain = mapping.update_global_map_with_gain(occupancy, state.global_map, state.pose, depths,
+                                                               state.mapper_key, core)
+        goal_positions = cell_centres(params.episodes.goal_cells[episode], core.world.cell_size)
+        visible = sensors.object_visibility(occupancy, state.pose, goal_positions, core)
+        return state.replace(global_map=global_map, explored_area=state.explored_area + gain,
+                             goals_seen=state.goals_seen | visible)

@@ -1,0 +1,357 @@
+"""MultiON episodes: sampling, the device episode bank, and the saved evaluation sets (SPEC 3).
+
+An episode is a scene, a start pose and ``N`` goal cells reached in order, each leg
+(start -> g1, g_i -> g_(i+1)) between 2 m and 20 m of geodesic distance on the scene's
+navigable cells, with goal colours drawn without replacement from the 8 of SPEC 3.
+
+``sample_episodes`` draws them with one jitted, vmapped call (a wavefront per leg), keeping
+the ground-truth distance field from every goal. ``EpisodeSet`` is the small host-side
+record that is saved (``.npz``) so every method meets the same episodes;
+``EpisodeBank`` is what an environment indexes on the device: the set plus the goal distance
+fields, computed once when the set is loaded and only looked up afterwards.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+from importlib import resources
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxcam import geodesic
+from jaxcam.config import EpisodeConfig
+
+EPISODE_FORMAT_VERSION = 1
+
+
+@struct.dataclass
+class EpisodeBank:
+    """Episodes on the device, indexed by environments. E episodes, N goals, grid [H, W]."""
+
+    scene_index: jax.Array  # int32[E]: index into the scene bank
+    start_position: jax.Array  # float32[E, 2]: (x, y) metres, a cell centre
+    start_heading: jax.Array  # int32[E]: body and camera heading index at the start
+    goal_cells: jax.Array  # int32[E, N, 2]: (row, col)
+    goal_colors: jax.Array  # int32[E, N]: colour indices into sensors.GOAL_COLORS
+    leg_distances: jax.Array  # float32[E, N]: geodesic metres of each leg
+    goal_fields: jax.Array  # float32[E, N, H, W]: ground-truth geodesic metres from each goal
+
+    @property
+    def num_episodes(self) -> int:
+        return self.scene_index.shape[0]
+
+    @property
+    def num_goals(self) -> int:
+        return self.goal_cells.shape[1]
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeSet:
+    """A fixed, saveable list of episodes (host NumPy arrays) and what they were made for."""
+
+    scene_names: tuple[str, ...]
+    scene_index: np.ndarray
+    start_position: np.ndarray
+    start_heading: np.ndarray
+    goal_cells: np.ndarray
+    goal_colors: np.ndarray
+    leg_distances: np.ndarray
+    grid_shape: tuple[int, int]
+    cell_size: float
+    seed: int
+    description: str = ""
+
+    @property
+    def num_episodes(self) -> int:
+        return int(self.scene_index.shape[0])
+
+    @property
+    def num_goals(self) -> int:
+        return int(self.goal_cells.shape[1])
+
+    def fingerprint(self) -> str:
+        """A short hash of the episodes, to show two runs met the same ones."""
+        digest = hashlib.sha256()
+        for array in (self.scene_index, self.start_position, self.start_heading, self.goal_cells, self.goal_colors):
+            digest.update(np.ascontiguousarray(array).tobytes())
+        digest.update(json.dumps(self.scene_names).encode())
+        return digest.hexdigest()[:12]
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        metadata = {
+            "version": EPISODE_FORMAT_VERSION,
+            "scene_names": list(self.scene_names),
+            "grid_shape": list(self.grid_shape),
+            "cell_size": self.cell_size,
+            "seed": self.seed,
+            "description": self.description,
+        }
+        with path.open("wb") as handle:
+            np.savez_compressed(
+                handle,
+                metadata=np.array(json.dumps(metadata)),
+                scene_index=self.scene_index.astype(np.int32),
+                start_position=self.start_position.astype(np.float32),
+                start_heading=self.start_heading.astype(np.int32),
+                goal_cells=self.goal_cells.astype(np.int32),
+                goal_colors=self.goal_colors.astype(np.int32),
+                leg_distances=self.leg_distances.astype(np.float32),
+            )
+        return path
+
+    @classmethod
+    def load(cls, path) -> EpisodeSet:
+        path = Path(path)
+        if not path.exists():
+            raise ValueError(f"episode set {path} does not exist; make it with `python -m jaxcam.episodes`")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                metadata = json.loads(str(data["metadata"]))
+                arrays = {name: np.array(data[name]) for name in
+                          ("scene_index", "start_position", "start_heading", "goal_cells", "goal_colors",
+                           "leg_distances")}
+        except (OSError, KeyError, ValueError) as error:
+            raise ValueError(f"{path} is not a jaxcam episode set ({error}); regenerate it") from None
+        if metadata.get("version") != EPISODE_FORMAT_VERSION:
+            raise ValueError(f"{path} has episode format {metadata.get('version')}, expected "
+                             f"{EPISODE_FORMAT_VERSION}; regenerate it")
+        return cls(
+            scene_names=tuple(metadata["scene_names"]),
+            grid_shape=tuple(metadata["grid_shape"]),
+            cell_size=float(metadata["cell_size"]),
+            seed=int(metadata["seed"]),
+            description=metadata.get("description", ""),
+            **arrays,
+        )
+
+    def check_compatible(self, num_goals: int, grid_shape, cell_size: float) -> None:
+        """Raise a ValueError naming the mismatch if this set was made for another setting."""
+        if self.num_goals != num_goals:
+            raise ValueError(f"the episode set has {self.num_goals} goals per episode but the environment "
+                             f"uses {num_goals}; load the {num_goals}-ON set")
+        if tuple(self.grid_shape) != tuple(grid_shape):
+            raise ValueError(f"the episode set was made for grid {tuple(self.grid_shape)} but the scene bank "
+                             f"is {tuple(grid_shape)}; regenerate it for this bank")
+        if abs(self.cell_size - cell_size) > 1e-9:
+            raise ValueError(f"the episode set uses cell size {self.cell_size} m, the scenes {cell_size} m")
+
+
+def _field(free, sources, cell_size, method):
+    """The geodesic kernel, with its default method unless one is named."""
+    if method is None:
+        return geodesic.distance_field(free, sources, cell_size)
+    return geodesic.distance_field(free, sources, cell_size, method=method)
+
+
+def _choose_cell(key, mask):
+    """A uniformly random True cell of ``mask`` (Gumbel-max), as int32[2]; (0, 0) if none."""
+    noise = jax.random.gumbel(key, mask.shape)
+    flat = jnp.argmax(jnp.where(mask, noise, -jnp.inf).reshape(-1))
+    return jnp.stack(jnp.unravel_index(flat, mask.shape)).astype(jnp.int32)
+
+
+def _one_hot_cell(shape, cell):
+    rows = jnp.arange(shape[0])[:, None]
+    cols = jnp.arange(shape[1])[None, :]
+    return (rows == cell[0]) & (cols == cell[1])
+
+
+def _sample_one(key, navigable, cell_size, config: EpisodeConfig, method: str):
+    """One episode on one scene: (start cell, heading, goal cells, colours, legs, goal fields, valid)."""
+    keys = jax.random.split(key, config.num_goals + 3)
+    start = _choose_cell(keys[0], navigable)
+    heading = jax.random.randint(keys[1], (), 0, 12, dtype=jnp.int32)
+    colors = jax.random.permutation(keys[2], config.num_colors)[: config.num_goals].astype(jnp.int32)
+    field = _field(navigable, _one_hot_cell(navigable.shape, start), cell_size, method)
+    used = _one_hot_cell(navigable.shape, start)
+    valid = navigable.any()
+    goals, legs, fields = [], [], []
+    for leg in range(config.num_goals):
+        candidates = (field >= config.min_leg_distance) & (field <= config.max_leg_distance) & ~used
+        valid = valid & candidates.any()
+        goal = _choose_cell(keys[3 + leg], candidates)
+        legs.append(field[goal[0], goal[1]])
+        goal_mask = _one_hot_cell(navigable.shape, goal)
+        field = _field(navigable, goal_mask, cell_size, method)
+        used = used | goal_mask
+        goals.append(goal)
+        fields.append(field)
+    return start, heading, jnp.stack(goals), colors, jnp.stack(legs), jnp.stack(fields), valid
+
+
+@functools.partial(jax.jit, static_argnames=("config", "method"))
+def _sample_batch(keys, navigable_bank, scene_index, cell_size, config: EpisodeConfig, method: str):
+    navigable = navigable_bank[scene_index]
+    return jax.vmap(lambda key, grid: _sample_one(key, grid, cell_size, config, method))(keys, navigable)
+
+
+@functools.partial(jax.jit, static_argnames=("method",))
+def _goal_fields_batch(navigable_bank, scene_index, goal_cells, cell_size, method: str):
+    def fields(grid, cells):
+        return jax.vmap(
+            lambda cell: _field(grid, _one_hot_cell(grid.shape, cell), cell_size, method)
+        )(cells)
+
+    return jax.vmap(fields)(navigable_bank[scene_index], goal_cells)
+
+
+def cell_centres(cells, cell_size):
+    """(x, y) metres of the centres of (row, col) cells."""
+    cells = jnp.asarray(cells, jnp.float32)
+    return jnp.stack([(cells[..., 1] + 0.5) * cell_size, (cells[..., 0] + 0.5) * cell_size], axis=-1)
+
+
+def sample_episodes(
+    navigable_bank,
+    cell_size: float,
+    num_episodes: int,
+    seed: int,
+    config: EpisodeConfig = EpisodeConfig(),
+    scene_names=None,
+    chunk_size: int = 256,
+    method: str | None = None,
+    progress: bool = False,
+) -> tuple[EpisodeSet, np.ndarray]:
+    """Draw ``num_episodes`` valid episodes over the scenes of ``navigable_bank`` (bool[S, H, W]).
+
+    Scenes are used in turn (episode i on scene i mod S, skipping scenes where an episode can
+    not be drawn) so every scene is represented. Returns the set and the goal distance fields
+    float32[E, N, H, W]. Deterministic for a seed. Raises ValueError when no scene can hold an
+    episode under the leg rule.
+    """
+    config.validate()
+    navigable_bank = jnp.asarray(navigable_bank, bool)
+    if navigable_bank.ndim != 3:
+        raise ValueError(f"navigable_bank must be bool[S, H, W], got shape {navigable_bank.shape}")
+    num_scenes = navigable_bank.shape[0]
+    key = jax.random.PRNGKey(seed)
+    accepted: list[tuple] = []
+    count = 0
+    attempts = 0
+    next_scene = 0
+    failures = np.zeros(num_scenes, np.int64)
+    bar = _progress(num_episodes, progress, "sampling episodes")
+    while count < num_episodes:
+        attempts += 1
+        if attempts > 50 + 20 * (num_episodes // chunk_size + 1):
+            raise ValueError(
+                f"could only draw {count} of {num_episodes} episodes: the scenes are too small or too "
+                f"fragmented for {config.num_goals} legs of {config.min_leg_distance}-{config.max_leg_distance} m; "
+                "use larger scenes or fewer goals"
+            )
+        key, chunk_key = jax.random.split(key)
+        scene_index = (next_scene + np.arange(chunk_size)) % num_scenes
+        keys = jax.random.split(chunk_key, chunk_size)
+        start, heading, goals, colors, legs, fields, valid = _sample_batch(
+            keys, navigable_bank, jnp.asarray(scene_index, jnp.int32), cell_size, config, method
+        )
+        valid = np.asarray(valid)
+        np.add.at(failures, scene_index[~valid], 1)
+        take = np.flatnonzero(valid)[: num_episodes - count]
+        if take.size:
+            accepted.append(tuple(np.asarray(a)[take] for a in (scene_index, start, heading, goals, colors, legs,
+                                                                  fields)))
+            next_scene = int(scene_index[take[-1]] + 1)
+        else:
+            next_scene = int(scene_index[-1] + 1)
+        count += take.size
+        bar.update(take.size)
+    bar.close()
+    scene_index, start, heading, goals, colors, legs, fields = (np.concatenate(parts) for parts in zip(*accepted,
+                                                                                                         strict=True))
+    names = tuple(scene_names) if scene_names is not None else tuple(f"scene-{i}" for i in range(num_scenes))
+    episode_set = EpisodeSet(
+        scene_names=names,
+        scene_index=scene_index.astype(np.int32),
+        start_position=np.asarray(cell_centres(start, cell_size), np.float32),
+        start_heading=heading.astype(np.int32),
+        goal_cells=goals.astype(np.int32),
+        goal_colors=colors.astype(np.int32),
+        leg_distances=legs.astype(np.float32),
+        grid_shape=tuple(int(n) for n in navigable_bank.shape[1:]),
+        cell_size=float(cell_size),
+        seed=int(seed),
+    )
+    return episode_set, fields.astype(np.float32)
+
+
+def goal_fields(episode_set: EpisodeSet, navigable_bank, chunk_size: int = 64,
+                method: str | None = None, progress: bool = False) -> np.ndarray:
+    """Recompute the ground-truth goal distance fields of a saved set: float32[E, N, H, W]."""
+    navigable_bank = jnp.asarray(navigable_bank, bool)
+    parts = []
+    bar = _progress(episode_set.num_episodes, progress, "goal distance fields")
+    for first in range(0, episode_set.num_episodes, chunk_size):
+        last = min(first + chunk_size, episode_set.num_episodes)
+        index = np.arange(first, last)
+        # Pad the chunk to a fixed size so the kernel compiles once.
+        padded = np.concatenate([index, np.full(chunk_size - index.size, index[-1])])
+        fields = _goal_fields_batch(
+            navigable_bank,
+            jnp.asarray(episode_set.scene_index[padded]),
+            jnp.asarray(episode_set.goal_cells[padded]),
+            episode_set.cell_size,
+            method,
+        )
+        parts.append(np.asarray(fields)[: index.size])
+        bar.update(index.size)
+    bar.close()
+    return np.concatenate(parts)
+
+
+def make_bank(episode_set: EpisodeSet, fields: np.ndarray) -> EpisodeBank:
+    """The device bank of a set and its goal fields."""
+    return EpisodeBank(
+        scene_index=jnp.asarray(episode_set.scene_index, jnp.int32),
+        start_position=jnp.asarray(episode_set.start_position, jnp.float32),
+        start_heading=jnp.asarray(episode_set.start_heading, jnp.int32),
+        goal_cells=jnp.asarray(episode_set.goal_cells, jnp.int32),
+        goal_colors=jnp.asarray(episode_set.goal_colors, jnp.int32),
+        leg_distances=jnp.asarray(episode_set.leg_distances, jnp.float32),
+        goal_fields=jnp.asarray(fields, jnp.float32),
+    )
+
+
+def shipped_set_path(family: str, split: str, num_goals: int) -> Path:
+    """Where the evaluation set of a family, split and N lives inside the installed package."""
+    return Path(str(resources.files("jaxcam") / "data" / "episodes" / f"{family}-{split}-{num_goals}on.npz"))
+
+
+class _NoProgress:
+    def update(self, count):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total: int, enabled: bool, description: str):
+    if not enabled:
+        return _NoProgress()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=description, unit="ep")
+
+
+def subset(episode_set: EpisodeSet, count: int) -> EpisodeSet:
+    """The first ``count`` episodes of a set (quick runs and tests)."""
+    if not 1 <= count <= episode_set.num_episodes:
+        raise ValueError(f"count must be in [1, {episode_set.num_episodes}], got {count}")
+    return dataclasses.replace(
+        episode_set,
+        scene_index=episode_set.scene_index[:count],
+        start_position=episode_set.start_position[:count],
+        start_heading=episode_set.start_heading[:count],
+        goal_cells=episode_set.goal_cells[:count],
+        goal_colors=episode_set.goal_colors[:count],
+        leg_distances=episode_set.leg_distances[:count],
+    )

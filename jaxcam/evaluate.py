@@ -1,0 +1,242 @@
+"""``python -m jaxcam.evaluate``: jit-compiled evaluation sweeps of agents on a fixed episode set.
+
+Every agent meets the same episodes (a saved set, SPEC 3) once per seed; all episodes of all
+seeds run side by side in one vmapped, jitted ``lax.scan`` over the step budget (in chunks of
+``--batch-size`` envs to bound memory). Reported per agent: Success, Progress, SPL and PPL
+(mean and standard deviation over the seeds, in %), camera-motor use, and exploration curves:
+explored m^2 and the share of episodes with every goal seen, against the step (SPEC 10).
+
+Example::
+
+    python -m jaxcam.evaluate --agents occant+fixed occant+heuristic --split test --num-goals 3 \\
+        --out experiments/results/table3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxcam import episodes as episode_module
+from jaxcam.agents import MAPPER_OF, Agent, CameraInput, PlannerCameraEnv, camera_action, initial_camera_state
+from jaxcam.config import AgentConfig
+from jaxcam.registry import FAMILIES, make
+
+METRICS = ("success", "progress", "spl", "ppl", "motor_use")
+DEFAULT_SEEDS = (0, 1, 2, 3, 4)
+
+
+def episode_set_for(family: str, split: str, num_goals: int):
+    """The shipped evaluation set of a family, split and N (a clear error if there is none)."""
+    path = episode_module.shipped_set_path(family, split, num_goals)
+    if not path.exists():
+        raise ValueError(f"no shipped episode set for {family}/{split} with N={num_goals}; make one with "
+                         "`python -m experiments.make_episode_sets` or pass --episodes PATH")
+    return episode_module.EpisodeSet.load(path)
+
+
+def build(agent: Agent, family: str, split: str, episode_set, agent_config: AgentConfig = AgentConfig(),
+          progress: bool = False):
+    """The planner env of an agent on an episode set, and its params."""
+    env, params = make(family=family, split=split, num_goals=episode_set.num_goals, mapper=MAPPER_OF[agent.navigation],
+                       episode_set=episode_set, auto_reset=False, reward="camera", progress=progress)
+    return PlannerCameraEnv(env, agent.navigation, agent_config), params
+
+
+def rule_camera(name: str, agent_config: AgentConfig, heading_step_degrees: float):
+    """A rule-based camera as ``(init, act)``: ``act(observation, camera_state, key)``."""
+
+    def act(observation, state, key):
+        camera_input = CameraInput(
+            relative_heading=observation["camera_relative_heading"],
+            upcoming_navigation_action=observation["upcoming_navigation_action"],
+            heuristic_relative_angle=observation["heuristic_relative_angle"],
+            key=key,
+        )
+        return camera_action(name, camera_input, state, heading_step_degrees, agent_config)
+
+    return initial_camera_state, act
+
+
+def make_sweep(wrapped: PlannerCameraEnv, camera, num_steps: int):
+    """A jitted function (params, episode_index int32[B], keys [B]) -> (final metrics, curves).
+
+    ``camera`` is ``(init, act)`` (rule-based or a learned policy). Each env plays one episode
+    for ``num_steps`` steps; metrics are taken on the step its episode ended, and the curves
+    hold each env's values frozen after that step.
+    """
+    init_camera, act = camera
+
+    def one_episode(params, episode_index, key):
+        reset_key, run_key = jax.random.split(key)
+        observation, state = wrapped.reset_to_episode(reset_key, params, episode_index)
+        zero = jnp.zeros((), jnp.float32)
+        record = {name: zero for name in METRICS} | {"episode_length": jnp.zeros((), jnp.int32)}
+        carry = (observation, state, init_camera(), jnp.bool_(False), record, state.env.explored_area,
+                 jnp.all(state.env.goals_seen))
+
+        def body(carry, step_key):
+            observation, state, camera_state, done, record, area, all_seen = carry
+            camera_key, env_key = jax.random.split(step_key)
+            action, camera_state = act(observation, camera_state, camera_key)
+            observation, state, _, terminated, truncated, info = wrapped.step(env_key, state, action, params)
+            ends_now = (terminated | truncated) & ~done
+            record = {name: jnp.where(ends_now, info[name].astype(value.dtype), value)
+                      for name, value in record.items()}
+            area = jnp.where(done, area, info["explored_area"])
+            all_seen = jnp.where(done, all_seen, info["all_goals_seen"] | info["all_goals_seen_at_end"])
+            done = done | terminated | truncated
+            return (observation, state, camera_state, done, record, area, all_seen), (area, all_seen)
+
+        carry, (area_curve, seen_curve) = jax.lax.scan(body, carry, jax.random.split(run_key, num_steps))
+        return carry[4], {"explored_area": area_curve, "all_goals_seen": seen_curve}
+
+    return jax.jit(jax.vmap(one_episode, in_axes=(None, 0, 0)))
+
+
+def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS, num_steps: int = 500,
+                   batch_size: int = 1024, agent_config: AgentConfig = AgentConfig(), camera=None,
+                   progress: bool = True) -> dict:
+    """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict."""
+    wrapped, params = build(agent, family, split, episode_set, agent_config)
+    world = wrapped.config.core.world
+    camera = camera or rule_camera(agent.camera, agent_config, world.heading_step_degrees)
+    sweep = make_sweep(wrapped, camera, num_steps)
+    num_episodes = episode_set.num_episodes
+    jobs = [(seed, index) for seed in seeds for index in range(num_episodes)]
+    batch_size = min(batch_size, len(jobs))
+    records, curves = [], []
+    start = time.perf_counter()
+    bar = _bar(len(jobs), progress, agent.name)
+    for first in range(0, len(jobs), batch_size):
+        chunk = jobs[first: first + batch_size]
+        padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
+        episode_index = jnp.asarray([index for _, index in padded], jnp.int32)
+        keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed), index) for seed, index in padded])
+        record, curve = sweep(params, episode_index, keys)
+        records.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], record))
+        curves.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], curve))
+        bar.update(len(chunk))
+    bar.close()
+    seconds = time.perf_counter() - start
+    record = {name: np.concatenate([r[name] for r in records]).reshape(len(seeds), num_episodes) for name in records[0]}
+    curve = {name: np.concatenate([c[name] for c in curves]).reshape(len(seeds), num_episodes, num_steps)
+             for name in curves[0]}
+    summary = {"agent": agent.name, "family": family, "split": split, "num_goals": episode_set.num_goals,
+               "num_episodes": num_episodes, "seeds": list(seeds), "num_steps": num_steps,
+               "episode_set": episode_set.fingerprint(), "seconds": seconds}
+    for name in METRICS:
+        per_seed = record[name].mean(axis=1) * 100.0
+        summary[name] = float(per_seed.mean())
+        summary[f"{name}_std"] = float(per_seed.std())
+    # Success within a budget of b steps = success by step b (episodes end on success).
+    steps = np.arange(1, num_steps + 1)
+    finished_by = (record["success"][..., None] > 0) & (record["episode_length"][..., None] <= steps)
+    summary["curves"] = {
+        "explored_area": curve["explored_area"].mean(axis=(0, 1)).tolist(),
+        "all_goals_seen": curve["all_goals_seen"].astype(np.float32).mean(axis=(0, 1)).tolist(),
+        "success_by_step": (finished_by.mean(axis=(0, 1)) * 100.0).tolist(),
+    }
+    return summary
+
+
+def markdown_table(summaries) -> str:
+    lines = ["| agent | SPL | PPL | Success | Progress | motor use |", "|---|---|---|---|---|---|"]
+    for s in summaries:
+        cells = [f"{s[name]:.1f} ± {s[name + '_std']:.1f}" for name in ("spl", "ppl", "success", "progress",
+                                                                          "motor_use")]
+        lines.append(f"| {s['agent']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_results(summaries, out: Path, command: str) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    first = summaries[0]
+    header = (f"{first['family']}/{first['split']}, {first['num_goals']}-ON, {first['num_episodes']} episodes "
+              f"(set {first['episode_set']}) x seeds {first['seeds']}, {first['num_steps']} steps; "
+              f"device {jax.devices()[0].device_kind}.\n\nCommand: `{command}`\n\n")
+    out.with_suffix(".md").write_text(header + markdown_table(summaries) + "\n")
+    out.with_suffix(".json").write_text(json.dumps({"command": command, "results": summaries}, indent=1))
+
+
+class _NoBar:
+    def update(self, count):
+        pass
+
+    def close(self):
+        pass
+
+
+def _bar(total, enabled, description):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=description, unit="episode", file=sys.stderr)
+
+
+def parse_arguments(argv=None):
+    parser = argparse.ArgumentParser(
+        prog="python -m jaxcam.evaluate",
+        description="Score agents (navigation+camera) on a fixed MultiON episode set over several seeds.",
+    )
+    parser.add_argument("--agents", nargs="+", default=["occant+fixed", "occant+heuristic"],
+                        help="agents as NAVIGATION+CAMERA; navigation: oracle, fbe, occant; camera: fixed, "
+                             "random, swing, heuristic (default: occant+fixed occant+heuristic)")
+    parser.add_argument("--family", default="houseexpo", choices=FAMILIES, help="scene family (default houseexpo)")
+    parser.add_argument("--split", default="test", help="split of the family (default test)")
+    parser.add_argument("--num-goals", type=int, default=3, help="N of N-ON: 1, 2 or 3 (default 3)")
+    parser.add_argument("--episodes", default=None,
+                        help="path of an episode set (.npz); default: the shipped set of family/split/N")
+    parser.add_argument("--num-episodes", type=int, default=None, help="use only the first K episodes of the set")
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS), help="seeds (default 0 1 2 3 4)")
+    parser.add_argument("--steps", type=int, default=500, help="step budget per episode (default 500)")
+    parser.add_argument("--batch-size", type=int, default=1024, help="envs per compiled chunk (default 1024)")
+    parser.add_argument("--out", default=None, help="write OUT.md and OUT.json (default: print only)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    arguments = parse_arguments(argv)
+    command = "python -m jaxcam.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
+    try:
+        if arguments.num_goals not in (1, 2, 3):
+            raise ValueError(f"--num-goals must be 1, 2 or 3, got {arguments.num_goals}")
+        agents = [Agent.parse(text) for text in arguments.agents]
+        if arguments.episodes:
+            episode_set = episode_module.EpisodeSet.load(arguments.episodes)
+            if episode_set.num_goals != arguments.num_goals:
+                raise ValueError(f"the episode set {arguments.episodes} has N={episode_set.num_goals}, not "
+                                 f"--num-goals {arguments.num_goals}; pass the matching set")
+        else:
+            episode_set = episode_set_for(arguments.family, arguments.split, arguments.num_goals)
+        if arguments.num_episodes is not None:
+            episode_set = episode_module.subset(episode_set, arguments.num_episodes)
+        summaries = []
+        for agent in agents:
+            summary = evaluate_agent(agent, arguments.family, arguments.split, episode_set, tuple(arguments.seeds),
+                                     arguments.steps, arguments.batch_size, progress=not arguments.no_progress)
+            summaries.append(summary)
+            print(f"{agent.name}: SPL {summary['spl']:.1f} PPL {summary['ppl']:.1f} success {summary['success']:.1f} "
+                  f"progress {summary['progress']:.1f} motor {summary['motor_use']:.1f}% ({summary['seconds']:.1f} s)",
+                  flush=True)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(markdown_table(summaries))
+    if arguments.out:
+        write_results(summaries, Path(arguments.out), command)
+        print(f"written to {arguments.out}.md and .json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,691 @@
+"""Geodesic distance on the occupancy grid: wavefront kernels and path following (SPEC 5, 12).
+
+A distance field is the exact shortest-path length (metres) on the 8-connected grid graph of
+free cells: an orthogonal step costs one cell, a diagonal step sqrt(2) cells, and a diagonal
+step is allowed only when both orthogonal cells beside it are free (no corner cutting). It is
+the Bellman fixed point ``d = min(d, min_neighbour(d_neighbour + step))``, which every kernel
+here computes exactly (the variants differ only in the order of the relaxations).
+
+All functions work on ONE environment and are jit- and vmap-able.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from jaxcam.grid import inflate_obstacles, inflation_offsets
+from jaxcam.kinematics import is_clear_segment
+
+SQRT2 = math.sqrt(2.0)
+INF = float("inf")
+
+# (row offset, column offset) of the four diagonal neighbours.
+_DIAGONALS = ((-1, -1), (-1, 1), (1, -1), (1, 1))
+_ORTHOGONALS = ((-1, 0), (1, 0), (0, -1), (0, 1))
+
+
+def _pad_grid(array: jax.Array, width: int, value) -> jax.Array:
+    """Pad the two grid axes (0 and 1) only: kernels also run on [H, W, batch] arrays, with
+    the batch as the minor axis (see _batch_minor)."""
+    return jnp.pad(array, [(width, width), (width, width)] + [(0, 0)] * (array.ndim - 2), constant_values=value)
+
+
+def _transpose_grid(array: jax.Array) -> jax.Array:
+    return jnp.swapaxes(array, 0, 1)
+
+
+def _neighbour(padded: jax.Array, row_offset: int, col_offset: int, shape) -> jax.Array:
+    """``out[i, j] = original[i + row_offset, j + col_offset]`` from a 1-cell padded array."""
+    height, width = shape[:2]
+    return padded[1 + row_offset : 1 + row_offset + height, 1 + col_offset : 1 + col_offset + width]
+
+
+def _diagonal_costs(free: jax.Array) -> dict:
+    """Per diagonal direction, the step cost (cells) into each cell: sqrt(2) or +inf.
+
+    Entry ``[i, j]`` of direction ``(a, b)`` is the cost of stepping from ``(i + a, j + b)`` to
+    ``(i, j)``; it is finite only when the two orthogonal cells ``(i + a, j)`` and ``(i, j + b)``
+    are free (no corner cutting). Whether the two end cells are free is handled by the
+    distances themselves (+inf on every non-free cell).
+    """
+    padded = _pad_grid(free, 1, False)
+    costs = {}
+    for row_offset, col_offset in _DIAGONALS:
+        allowed = _neighbour(padded, row_offset, 0, free.shape) & _neighbour(padded, 0, col_offset, free.shape)
+        costs[(row_offset, col_offset)] = jnp.where(allowed, jnp.float32(SQRT2), jnp.float32(INF))
+    return costs
+
+
+def _jacobi_relax(distance: jax.Array, free: jax.Array, diagonal_costs: dict) -> jax.Array:
+    """One synchronous Bellman relaxation over all 8 neighbours (cells units)."""
+    padded = _pad_grid(distance, 1, INF)
+    best = distance
+    for row_offset, col_offset in _ORTHOGONALS:
+        best = jnp.minimum(best, _neighbour(padded, row_offset, col_offset, distance.shape) + 1.0)
+    for offset in _DIAGONALS:
+        best = jnp.minimum(best, _neighbour(padded, *offset, distance.shape) + diagonal_costs[offset])
+    return jnp.where(free, best, INF)
+
+
+def _initial_distance(free: jax.Array, sources: jax.Array) -> jax.Array:
+    return jnp.where(free & sources, jnp.float32(0.0), jnp.float32(INF))
+
+
+def _distance_cells_jacobi(free: jax.Array, sources: jax.Array) -> jax.Array:
+    """Full-grid Jacobi wavefront until nothing changes (early exit)."""
+    diagonal_costs = _diagonal_costs(free)
+    max_iterations = free.shape[0] * free.shape[1]
+
+    def condition(carry):
+        _, changed, iteration = carry
+        return changed & (iteration < max_iterations)
+
+    def body(carry):
+        distance, _, iteration = carry
+        relaxed = _jacobi_relax(distance, free, diagonal_costs)
+        return relaxed, jnp.any(relaxed < distance), iteration + 1
+
+    start = _initial_distance(free, sources)
+    distance, _, _ = lax.while_loop(condition, body, (start, jnp.bool_(True), jnp.int32(0)))
+    return distance
+
+
+def _sweep(distance, free, cost_low, cost_high, reverse: bool):
+    """One Gauss-Seidel pass over the rows (axis 0) in order: each row takes the already
+    updated previous row's three neighbours (straight: 1, diagonals: ``cost_low`` from column
+    j-1 and ``cost_high`` from column j+1). Vectorised along the row; sequential over rows.
+
+    A fori_loop updating the carried grid in place, not a scan stacking rows: under vmap the
+    scan version copied the whole batch of grids on every row (measured 2-3x slower).
+    """
+    height = distance.shape[0]
+    padding = jnp.full((1,) + distance.shape[2:], INF, distance.dtype)
+
+    def row(array, index):
+        return lax.dynamic_index_in_dim(array, index, 0, keepdims=False)
+
+    def step(count, grid):
+        index = height - 1 - count if reverse else count
+        previous = row(grid, index + 1 if reverse else index - 1)
+        from_low = jnp.concatenate([padding, previous[:-1]]) + row(cost_low, index)
+        from_high = jnp.concatenate([previous[1:], padding]) + row(cost_high, index)
+        best = jnp.minimum(jnp.minimum(row(grid, index), previous + 1.0), jnp.minimum(from_low, from_high))
+        best = jnp.where(row(free, index), best, INF)
+        return lax.dynamic_update_index_in_dim(grid, best, index, 0)
+
+    return lax.fori_loop(1, height, step, distance)
+
+
+def _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed):
+    """Down, up, right, left: any path whose steps all advance along one of those directions
+    (the free-space geodesics of every octant) is found by one round."""
+    distance = _sweep(distance, free, diagonal_costs[(-1, -1)], diagonal_costs[(-1, 1)], reverse=False)
+    distance = _sweep(distance, free, diagonal_costs[(1, -1)], diagonal_costs[(1, 1)], reverse=True)
+    transposed = _transpose_grid(distance)
+    transposed = _sweep(
+        transposed,
+        free_transposed,
+        diagonal_costs_transposed[(-1, -1)],
+        diagonal_costs_transposed[(1, -1)],
+        reverse=False,
+    )
+    transposed = _sweep(
+        transposed,
+        free_transposed,
+        diagonal_costs_transposed[(-1, 1)],
+        diagonal_costs_transposed[(1, 1)],
+        reverse=True,
+    )
+    return _transpose_grid(transposed)
+
+
+def _distance_cells_sweep(free: jax.Array, sources: jax.Array) -> jax.Array:
+    """Directional sweeps (fast sweeping) until a whole round changes nothing."""
+    diagonal_costs = _diagonal_costs(free)
+    diagonal_costs_transposed = {offset: _transpose_grid(cost) for offset, cost in diagonal_costs.items()}
+    free_transposed = _transpose_grid(free)
+    max_rounds = free.shape[0] * free.shape[1]
+
+    def condition(carry):
+        _, changed, iteration = carry
+        return changed & (iteration < max_rounds)
+
+    def body(carry):
+        distance, _, iteration = carry
+        swept = _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed)
+        return swept, jnp.any(swept < distance), iteration + 1
+
+    start = _initial_distance(free, sources)
+    distance, _, _ = lax.while_loop(condition, body, (start, jnp.bool_(True), jnp.int32(0)))
+    return distance
+
+
+def _batch_minor(kernel):
+    """``kernel`` (grids [H, W] -> grid [H, W]) that, under ``jax.vmap``, runs once on
+    [H, W, batch] arrays instead of being batched with the batch as the major axis.
+
+    With the batch minor, every neighbour shift moves whole contiguous batch vectors and
+    the sweeps' row slices are contiguous; XLA's default vmap layout puts the batch first.
+    The kernels are written for any trailing axes (_pad_grid, _transpose_grid).
+    """
+
+    @jax.custom_batching.custom_vmap
+    def wrapped(*grids):
+        return kernel(*grids)
+
+    @wrapped.def_vmap
+    def batched(axis_size, in_batched, *grids):
+        minor = [
+            jnp.moveaxis(grid, 0, -1) if is_batched else jnp.broadcast_to(grid[..., None], grid.shape + (axis_size,))
+            for grid, is_batched in zip(grids, in_batched, strict=True)
+        ]
+        return jnp.moveaxis(kernel(*minor), -1, 0), True
+
+    return wrapped
+
+
+_DISTANCE_KERNELS = {"jacobi": _distance_cells_jacobi, "sweep": _distance_cells_sweep}
+_DISTANCE_KERNELS_BATCH_MINOR = {name: _batch_minor(kernel) for name, kernel in _DISTANCE_KERNELS.items()}
+DISTANCE_METHODS = tuple(_DISTANCE_KERNELS)
+
+
+def _check_free_and_sources(free, sources, name: str = "sources") -> None:
+    if free.ndim != 2:
+        raise ValueError(f"free must be a 2-D bool grid [H, W], got shape {free.shape}; vmap over batches")
+    if sources.shape != free.shape:
+        raise ValueError(f"{name} must have the shape of free {free.shape}, got {sources.shape}")
+
+
+def _full_grid_batch_minor(batch_minor) -> bool:
+    """None picks by measurement: the batch-minor sweeps win on CPU (1.1-1.4x on 2 cores),
+    vmap's batch-major layout wins on GPU (H100, 250 x 250 at 1024 envs: 1.4x)."""
+    if batch_minor is None:
+        return jax.default_backend() == "cpu"
+    return bool(batch_minor)
+
+
+def distance_field(free, sources, cell_size, *, method: str = "sweep", batch_minor: bool | None = None) -> jax.Array:
+    """Exact multi-source geodesic distance, float32[H, W] metres (+inf unreachable / not free).
+
+    free: bool[H, W], True where the agent may stand. sources: bool[H, W]; sources on non-free
+    cells are ignored. cell_size: metres per cell. method (static): one of DISTANCE_METHODS,
+    "sweep" (directional Gauss-Seidel sweeps until a round changes nothing; the fastest on CPU
+    and on GPU at large batches) or "jacobi" (synchronous relaxations until nothing changes).
+    Both converge to the same Bellman fixed point: the Dijkstra distances.
+    batch_minor (static): under vmap, run the kernel on [H, W, batch] arrays (True), or let
+    vmap batch it (False); None picks the faster for the backend. Same result either way.
+    Under vmap the loops run until every environment has converged.
+    """
+    free = jnp.asarray(free, dtype=bool)
+    sources = jnp.asarray(sources, dtype=bool)
+    _check_free_and_sources(free, sources)
+    if method not in _DISTANCE_KERNELS:
+        raise ValueError(f"method must be one of {DISTANCE_METHODS}, got {method!r}")
+    kernels = _DISTANCE_KERNELS_BATCH_MINOR if _full_grid_batch_minor(batch_minor) else _DISTANCE_KERNELS
+    return kernels[method](free, sources) * jnp.asarray(cell_size, jnp.float32)
+
+
+def initial_cells(free, sources) -> jax.Array:
+    """The start of a wavefront, float32[H, W] in cells: 0 on free sources, +inf elsewhere.
+
+    With ``relax_cells`` this spreads a distance field over several calls (an anytime planner
+    relaxing a few rounds per env step); ``distance_field`` is the converged result.
+    """
+    free = jnp.asarray(free, dtype=bool)
+    sources = jnp.asarray(sources, dtype=bool)
+    _check_free_and_sources(free, sources)
+    return _initial_distance(free, sources)
+
+
+RELAX_METHODS = ("sweep", "jacobi")
+
+
+def _relax_rounds(distance, free, rounds: int, method: str):
+    if method == "jacobi":
+        diagonal_costs = _diagonal_costs(free)
+        return lax.fori_loop(0, rounds, lambda _, value: _jacobi_relax(value, free, diagonal_costs), distance)
+    diagonal_costs = _diagonal_costs(free)
+    diagonal_costs_transposed = {offset: _transpose_grid(cost) for offset, cost in diagonal_costs.items()}
+    free_transposed = _transpose_grid(free)
+    return lax.fori_loop(
+        0,
+        rounds,
+        lambda _, value: _sweep_round(value, free, free_transposed, diagonal_costs, diagonal_costs_transposed),
+        distance,
+    )
+
+
+def relax_cells(
+    distance_cells, free, rounds: int, *, method: str = "sweep", batch_minor: bool | None = None
+) -> jax.Array:
+    """``rounds`` (static) more relaxation rounds of a wavefront in cells, float32[H, W].
+
+    method "sweep": a round is the four directional Gauss-Seidel sweeps of ``distance_field``
+    (2-5 rounds converge on 128-250 cell HouseExpo plans); "jacobi": a round is one
+    synchronous relaxation (it moves the front by one cell). Every value stays the length of
+    a real path as long as ``free`` does not lose cells between calls, and enough rounds
+    reach the exact field of ``distance_field``; restart from ``initial_cells`` when the map
+    changes. Non-free cells are set to +inf.
+    """
+    if method not in RELAX_METHODS:
+        raise ValueError(f"method must be one of {RELAX_METHODS}, got {method!r}")
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise ValueError(f"rounds must be a static Python int >= 0, got {rounds!r}")
+    distance_cells = jnp.asarray(distance_cells, jnp.float32)
+    free = jnp.asarray(free, dtype=bool)
+    _check_free_and_sources(free, distance_cells, "distance_cells")
+    kernel = functools.partial(_relax_rounds, rounds=rounds, method=method)
+    kernel = _batch_minor(kernel) if _full_grid_batch_minor(batch_minor) else kernel
+    return kernel(jnp.where(free, distance_cells, INF), free)
+
+
+def _centred_window(grid: jax.Array, source_cell: jax.Array, half_size: int, fill):
+    """``grid[source - half_size : source + half_size + 1]`` in both axes, ``fill`` off the grid.
+
+    A gather of the window alone: padding the whole grid instead would copy H*W cells per
+    call, more than the kernel itself costs on a 250 x 250 grid.
+    """
+    size = 2 * half_size + 1
+    height, width = grid.shape
+    offsets = jnp.arange(size, dtype=jnp.int32) - half_size
+    rows = source_cell[0] + offsets
+    cols = source_cell[1] + offsets
+    inside = ((rows >= 0) & (rows < height))[:, None] & ((cols >= 0) & (cols < width))[None, :]
+    values = grid[jnp.clip(rows, 0, height - 1)[:, None], jnp.clip(cols, 0, width - 1)[None, :]]
+    return jnp.where(inside, values, jnp.asarray(fill, grid.dtype))
+
+
+# Fixed-point step costs for the int16 kernel: (orthogonal, diagonal) with diagonal/orthogonal
+# a convergent of sqrt(2) (577/408 and 239/169 are off by 1.5e-6 and 8.8e-6 relative). The
+# kernel takes the most precise pair whose largest kept value R * orthogonal stays below the
+# int16 "infinity", and falls back to float32 beyond that.
+_INT16_STEP_COSTS = ((408, 577), (169, 239))
+_INT16_INFINITY = 32767 - 577  # +577 on top of it still fits in int16: no overflow anywhere
+
+
+def _int16_step_costs(radius_cells: int):
+    for orthogonal, diagonal in _INT16_STEP_COSTS:
+        if radius_cells * orthogonal < _INT16_INFINITY:
+            return orthogonal, diagonal
+    return None
+
+
+def _relax_masked(distance, free, diagonal_allowed, orthogonal_cost, diagonal_cost, infinity):
+    """One synchronous relaxation with bool masks (no cost arrays: selects on bool masks beat
+    adding cost arrays on CPU, measured). Works for float32 and for int16 fixed point."""
+    padded = _pad_grid(distance, 1, infinity)
+    best = jnp.minimum(
+        jnp.minimum(_neighbour(padded, -1, 0, distance.shape), _neighbour(padded, 1, 0, distance.shape)),
+        jnp.minimum(_neighbour(padded, 0, -1, distance.shape), _neighbour(padded, 0, 1, distance.shape)),
+    )
+    best = jnp.minimum(distance, best + orthogonal_cost)
+    for offset, allowed in zip(_DIAGONALS, diagonal_allowed, strict=True):
+        candidate = _neighbour(padded, *offset, distance.shape) + diagonal_cost
+        best = jnp.minimum(best, jnp.where(allowed, candidate, infinity))
+    return jnp.where(free, best, infinity)
+
+
+def _diagonal_allowed(free: jax.Array) -> list:
+    """Per direction of _DIAGONALS, where a diagonal step into the cell keeps off corners."""
+    padded = _pad_grid(free, 1, False)
+    return [
+        _neighbour(padded, row_offset, 0, free.shape) & _neighbour(padded, 0, col_offset, free.shape)
+        for row_offset, col_offset in _DIAGONALS
+    ]
+
+
+def _bounded_ball(block: jax.Array, radius_cells: int, chunks: int, costs, dtype):
+    """R synchronous relaxations from the centre of ``block``, on a growing square.
+
+    After k relaxations only cells within Chebyshev distance k of the source can be finite, so
+    relaxations k0..k1 need only the square of radius k1: R relaxations in ``chunks`` growing
+    squares cost about half of R full-window relaxations (the square's area grows as k^2).
+    A path costing <= R cells has <= R steps, so R relaxations make every such cell exact.
+    """
+    orthogonal_cost, diagonal_cost, infinity = (jnp.asarray(value, dtype) for value in costs)
+    centre = radius_cells
+    seed = block[centre : centre + 1, centre : centre + 1]
+    distance = jnp.where(seed, jnp.asarray(0, dtype), infinity).astype(dtype)
+    bounds = [round(radius_cells * index / chunks) for index in range(chunks + 1)]
+    for first, last in zip(bounds[:-1], bounds[1:], strict=True):
+        if last == first:
+            continue
+        grown = last - (distance.shape[0] - 1) // 2
+        distance = _pad_grid(distance, grown, infinity)
+        region_free = block[centre - last : centre + last + 1, centre - last : centre + last + 1]
+        allowed = _diagonal_allowed(region_free)
+        relax = functools.partial(
+            _relax_masked,
+            free=region_free,
+            diagonal_allowed=allowed,
+            orthogonal_cost=orthogonal_cost,
+            diagonal_cost=diagonal_cost,
+            infinity=infinity,
+        )
+        distance = lax.fori_loop(first, last, lambda _, value, relax=relax: relax(value), distance)
+    return distance
+
+
+def _bounded_cells(block: jax.Array, radius_cells: int, method: str, batch_minor: bool) -> jax.Array:
+    """Cells-unit distances from the centre of ``block``, exact where <= R and +inf beyond."""
+    if method not in BOUNDED_METHODS:
+        raise ValueError(f"method must be one of {BOUNDED_METHODS}, got {method!r}")
+    kernel = functools.partial(_bounded_cells_kernel, radius_cells=radius_cells, method=method)
+    return (_batch_minor(kernel) if batch_minor else kernel)(block)
+
+
+def _bounded_cells_kernel(block: jax.Array, radius_cells: int, method: str) -> jax.Array:
+    if method == "jacobi":
+        chunks, int16_costs = 1, None
+    elif method == "ball":
+        chunks, int16_costs = _ball_chunks(radius_cells), None
+    elif method == "ball_int16":
+        chunks, int16_costs = _ball_chunks(radius_cells), _int16_step_costs(radius_cells)
+    else:
+        raise ValueError(f"method must be one of {BOUNDED_METHODS}, got {method!r}")
+    if int16_costs is None:
+        cells = _bounded_ball(block, radius_cells, chunks, (1.0, SQRT2, INF), jnp.float32)
+        # Values below R + 1 are exact too (such paths have <= R steps): the cut at R + 1e-3
+        # only absorbs float rounding.
+        return jnp.where(cells <= radius_cells + 1e-3, cells, INF)
+    orthogonal, diagonal = int16_costs
+    fixed = _bounded_ball(block, radius_cells, chunks, (orthogonal, diagonal, _INT16_INFINITY), jnp.int16)
+    return jnp.where(fixed <= radius_cells * orthogonal, fixed.astype(jnp.float32) / orthogonal, INF)
+
+
+def _ball_chunks(radius_cells: int) -> int:
+    """About 4 relaxations per growing square: measured best on CPU (fewer squares waste work
+    on not-yet-reached cells, more pay the per-loop overhead). At most 12 squares, which keeps
+    the compiled program small for large radii."""
+    return max(1, min(12, round(radius_cells / 4)))
+
+
+BOUNDED_METHODS = ("ball_int16", "ball", "jacobi")
+
+
+def _check_radius(radius_cells) -> None:
+    if isinstance(radius_cells, bool) or not isinstance(radius_cells, int) or radius_cells < 1:
+        raise ValueError(f"radius_cells must be a static Python int >= 1, got {radius_cells!r}")
+
+
+def bounded_distance_field(
+    free, source_cell, radius_cells: int, cell_size, *, method: str = "ball_int16", batch_minor: bool = False
+):
+    """Geodesic distance from one cell, inside the (2R+1)^2 window centred on it.
+
+    free: bool[H, W]; source_cell: int32[2] (row, col); radius_cells R: static int;
+    cell_size: metres per cell; method (static): one of BOUNDED_METHODS (all give the same
+    window: "ball_int16" int16 fixed point on growing squares, the fastest; "ball" the same in
+    float32; "jacobi" R plain full-window relaxations). batch_minor (static): under vmap, run
+    the kernel on [S, S, batch] arrays; off by default (measured slower at 1024 envs on CPU
+    and on GPU, equal at 64).
+
+    Returns (window float32[2R+1, 2R+1] metres, window_origin int32[2] = source_cell - R, the
+    grid cell of window[0, 0]). An entry is the exact geodesic distance on the whole grid
+    wherever that distance is at most R cells (R * cell_size metres) and +inf wherever it is
+    larger, unreachable or not free; cells off the grid are not free. Exact means equal to
+    Dijkstra up to float rounding (int16 fixed point: 1.5e-6 relative for R <= 78, 8.8e-6 for
+    R <= 190; float32 beyond).
+    """
+    _check_radius(radius_cells)
+    free = jnp.asarray(free, dtype=bool)
+    if free.ndim != 2:
+        raise ValueError(f"free must be a 2-D bool grid [H, W], got shape {free.shape}; vmap over batches")
+    source_cell = jnp.asarray(source_cell, jnp.int32)
+    block = _centred_window(free, source_cell, radius_cells, False)
+    cells = _bounded_cells(block, radius_cells, method, batch_minor)
+    return cells * jnp.asarray(cell_size, jnp.float32), source_cell - radius_cells
+
+
+def bounded_distance_from_map(
+    global_map,
+    source_cell,
+    radius_cells: int,
+    agent_radius: float,
+    cell_size: float,
+    *,
+    method: str = "ball_int16",
+    batch_minor: bool = False,
+    source_free: bool = False,
+):
+    """``bounded_distance_field(built_map_free(global_map, ...), ...)`` without building the
+    whole navigable grid: only the window (plus the inflation margin) of the built map is read
+    and inflated, so the cost does not grow with the grid. Same return value.
+
+    global_map: uint8[H, W] (0 unexplored, 1 free, 2 occupied); agent_radius and cell_size are
+    static Python floats (they fix the inflation stencil). source_free (static): count the
+    source cell as free even where the inflation blocks it (an agent at a valid position can
+    stand in a cell whose centre is within its radius of an obstacle corner); a source off
+    the grid stays blocked.
+    """
+    _check_radius(radius_cells)
+    global_map = jnp.asarray(global_map)
+    if global_map.ndim != 2:
+        raise ValueError(f"global_map must be a 2-D uint8 grid [H, W], got shape {global_map.shape}")
+    source_cell = jnp.asarray(source_cell, jnp.int32)
+    margin = max(max(abs(row), abs(col)) for row, col in inflation_offsets(agent_radius, cell_size))
+    # Off the grid reads as occupied, so the inflation treats it as an obstacle.
+    occupied = _centred_window(global_map, source_cell, radius_cells + margin, 2) == 2
+    block = ~_inflate_window(occupied, margin, float(agent_radius), float(cell_size))
+    if source_free:
+        height, width = global_map.shape
+        on_grid = (source_cell[0] >= 0) & (source_cell[0] < height) & (source_cell[1] >= 0) & (source_cell[1] < width)
+        centre = jnp.arange(2 * radius_cells + 1) == radius_cells
+        block = block | (centre[:, None] & centre[None, :] & on_grid)
+    cells = _bounded_cells(block, radius_cells, method, batch_minor)
+    return cells * jnp.asarray(cell_size, jnp.float32), source_cell - radius_cells
+
+
+def lookup_window(window, window_origin, cells) -> jax.Array:
+    """Distances at grid cells int32[..., 2] (row, col) from a bounded window; +inf outside it."""
+    window = jnp.asarray(window)
+    cells = jnp.asarray(cells, jnp.int32)
+    local = cells - jnp.asarray(window_origin, jnp.int32)
+    size_rows, size_cols = window.shape
+    inside = (local[..., 0] >= 0) & (local[..., 0] < size_rows) & (local[..., 1] >= 0) & (local[..., 1] < size_cols)
+    values = window[jnp.clip(local[..., 0], 0, size_rows - 1), jnp.clip(local[..., 1], 0, size_cols - 1)]
+    return jnp.where(inside, values, INF)
+
+
+def _inflation_boxes(agent_radius: float, cell_size: float) -> tuple[tuple[int, int], ...]:
+    """The stencil of ``jaxcam.grid.inflation_offsets`` as a union of centred boxes
+    (half-height, half-width): the offsets of each row form an interval that narrows away from
+    the centre row, so the stencil is the union of one box per distinct interval width."""
+    offsets = inflation_offsets(agent_radius, cell_size)
+    widths = {}
+    for row_offset, col_offset in offsets:
+        widths[row_offset] = max(widths.get(row_offset, 0), abs(col_offset))
+    boxes = {}
+    for row_offset, width in widths.items():
+        boxes[width] = max(boxes.get(width, 0), abs(row_offset))
+    covered = {
+        (row, col)
+        for width, height in boxes.items()
+        for row in range(-height, height + 1)
+        for col in range(-width, width + 1)
+    }
+    if covered != set(offsets):  # not expected for a disc; would need the shift-or form
+        raise ValueError(f"the inflation stencil for radius {agent_radius} is not a union of boxes")
+    return tuple((height, width) for width, height in sorted(boxes.items()))
+
+
+def _inflate_window(occupied: jax.Array, margin: int, agent_radius: float, cell_size: float) -> jax.Array:
+    """Inflation of the inner part of a window with ``margin`` cells of context on each side:
+    bool[S, S] from bool[S + 2m, S + 2m], exactly ``jaxcam.grid.inflate_obstacles`` there.
+
+    One reduce_window (box maximum) per box of the stencil. The shift-and-or form let XLA fuse
+    the window's gather into every shifted read (9 gathers per cell on CPU, measured 4x
+    slower for the whole bounded query); a reduce_window reads its input once.
+    """
+    size = occupied.shape[0] - 2 * margin
+    as_bytes = occupied.astype(jnp.uint8)
+    blocked = None
+    for half_height, half_width in _inflation_boxes(agent_radius, cell_size):
+        box = lax.reduce_window(
+            as_bytes, jnp.uint8(0), lax.max, (2 * half_height + 1, 2 * half_width + 1), (1, 1), "VALID"
+        )
+        top, left = margin - half_height, margin - half_width
+        box = box[top : top + size, left : left + size] > 0
+        blocked = box if blocked is None else blocked | box
+    return blocked
+
+
+def built_map_free(global_map, agent_radius: float, cell_size: float) -> jax.Array:
+    """Navigable cells of a built map (0 unexplored, 1 free, 2 occupied): free and unexplored
+    cells count as navigable (paper), occupied cells are inflated by the agent radius.
+
+    agent_radius and cell_size are static Python floats (they fix the dilation stencil).
+    """
+    global_map = jnp.asarray(global_map)
+    if global_map.ndim != 2:
+        raise ValueError(f"global_map must be a 2-D uint8 grid [H, W], got shape {global_map.shape}")
+    return ~inflate_obstacles(global_map == 2, float(agent_radius), float(cell_size))
+
+
+# Navigation actions (the values of jaxcam.kinematics FORWARD, TURN_LEFT, TURN_RIGHT).
+FORWARD = 0
+TURN_LEFT = 1
+TURN_RIGHT = 2
+
+# The 8 neighbours, orthogonal ones first so that ties prefer a straight step.
+_NEIGHBOURS = _ORTHOGONALS + _DIAGONALS
+
+
+def _neighbourhood(distance: jax.Array, cell: jax.Array):
+    """Distances of the 8 neighbours of ``cell`` (+inf off the grid and for diagonals that
+    would cut a corner: a diagonal needs both orthogonal cells beside it reachable)."""
+    height, width = distance.shape
+    offsets = jnp.asarray(_NEIGHBOURS, jnp.int32)
+    targets = cell[None, :] + offsets
+    inside = (targets[:, 0] >= 0) & (targets[:, 0] < height) & (targets[:, 1] >= 0) & (targets[:, 1] < width)
+    values = distance[jnp.clip(targets[:, 0], 0, height - 1), jnp.clip(targets[:, 1], 0, width - 1)]
+    values = jnp.where(inside, values, INF)
+    # Orthogonal entries are 0 up, 1 down, 2 left, 3 right; diagonals follow in _DIAGONALS order.
+    open_orthogonal = jnp.isfinite(values[:4])
+    row_open = jnp.where(offsets[4:, 0] < 0, open_orthogonal[0], open_orthogonal[1])
+    col_open = jnp.where(offsets[4:, 1] < 0, open_orthogonal[2], open_orthogonal[3])
+    values = values.at[4:].set(jnp.where(row_open & col_open, values[4:], INF))
+    return targets, values
+
+
+def _descend(distance: jax.Array, cell: jax.Array, steps: int) -> jax.Array:
+    """The cell reached by ``steps`` moves to the lowest neighbour, stopping at a local minimum."""
+
+    def body(_, current):
+        targets, values = _neighbourhood(distance, current)
+        best = jnp.argmin(values)
+        height, width = distance.shape
+        inside = (current[0] >= 0) & (current[0] < height) & (current[1] >= 0) & (current[1] < width)
+        here = jnp.where(inside, distance[jnp.clip(current[0], 0, height - 1), jnp.clip(current[1], 0, width - 1)], INF)
+        return jnp.where(values[best] < here, targets[best], current)
+
+    return lax.fori_loop(0, steps, body, jnp.asarray(cell, jnp.int32))
+
+
+def descent_target(distance, cell, lookahead_cells: int, cell_size) -> jax.Array:
+    """The (x, y) metres of the centre of the cell reached from ``cell`` (int32[2], row, col) by
+    ``lookahead_cells`` (static) steps to the neighbour of lowest distance (SPEC 5), stopping
+    early at a local minimum (the goal). Diagonal steps obey the no-corner-cutting rule. From
+    a cell of +inf distance (e.g. an agent standing on an inflated cell of a built map) the
+    first step goes to the lowest reachable neighbour, if any, which gets the agent back on
+    the field.
+    """
+    distance = jnp.asarray(distance, jnp.float32)
+    reached = _descend(distance, jnp.asarray(cell, jnp.int32), int(lookahead_cells))
+    return (reached[::-1].astype(jnp.float32) + 0.5) * jnp.asarray(cell_size, jnp.float32)
+
+
+def _forward_is_clear(distance: jax.Array, position: jax.Array, angles: jax.Array, world) -> jax.Array:
+    """bool[K]: whether a FORWARD step along each angle stays on cells of finite distance
+    (the swept segment sampled every half cell; off the grid is not clear)."""
+    height, width = distance.shape
+    samples = max(2, math.ceil(world.forward_step / (0.5 * world.cell_size)) + 1)
+    fractions = jnp.linspace(0.0, 1.0, samples, dtype=jnp.float32)
+    direction = jnp.stack([jnp.cos(angles), jnp.sin(angles)], axis=-1)  # [K, 2]
+    points = position + (jnp.float32(world.forward_step) * fractions)[None, :, None] * direction[:, None, :]
+    cells = jnp.floor(points[..., ::-1] / jnp.float32(world.cell_size)).astype(jnp.int32)
+    inside = (cells[..., 0] >= 0) & (cells[..., 0] < height) & (cells[..., 1] >= 0) & (cells[..., 1] < width)
+    values = distance[jnp.clip(cells[..., 0], 0, height - 1), jnp.clip(cells[..., 1], 0, width - 1)]
+    return jnp.all(inside & jnp.isfinite(values), axis=-1)
+
+
+def _wrap_angle(angle):
+    """Into [-pi, pi)."""
+    return jnp.mod(angle + math.pi, 2.0 * math.pi) - math.pi
+
+
+def navigation_action(distance, position, body_heading, core_config, obstacles=None) -> jax.Array:
+    """The deterministic path-following controller (SPEC 5; ref), int32 navigation action.
+
+    distance: float32[H, W] metres to the goal (a ``distance_field``); position: float32[2]
+    (x, y) metres; body_heading: int32 heading index.
+
+    The path direction points from the agent to ``descent_target`` of its cell
+    (``core_config.planner.lookahead_cells`` steps). As in the reference, the agent goes
+    FORWARD when that direction is within ``forward_tolerance_degrees`` of the body heading
+    and otherwise turns toward it (the shorter way; exactly behind turns right).
+
+    Moves do not slide, so a FORWARD that leaves the navigable set would repeat forever. The
+    controller therefore only steps along headings whose FORWARD segment stays on cells of
+    finite distance: it aims at the clear heading nearest to the path direction (the current
+    heading on ties), and FORWARD is taken only along a clear heading. Because that choice
+    depends on the position alone, turning cannot oscillate between two blocked headings in a
+    narrow door. Only with no clear heading at all does it fall back to the reference rule.
+
+    When no step lowers the distance the agent is on the goal (distance 0) or cut off (+inf
+    here and at every usable neighbour: no path). Both return TURN_LEFT, which never collides
+    and, on a built map, sweeps the sensors over new ground.
+
+    obstacles: optional bool[H, W] of the obstacles the agent knows (the ground truth for the
+    oracle, the occupied cells of the built map for the planners). A position is continuous,
+    so a FORWARD that stays on cells of finite distance can still graze a wall from the edge
+    of its cell; with ``obstacles`` a heading is clear only if the exact swept-disc test of
+    the kinematics passes too.
+    """
+    world = core_config.world
+    planner = core_config.planner
+    heading_count = world.heading_count
+    step_angle = math.radians(world.heading_step_degrees)
+    distance = jnp.asarray(distance, jnp.float32)
+    position = jnp.asarray(position, jnp.float32)
+    body_heading = jnp.mod(jnp.asarray(body_heading, jnp.int32), heading_count)
+    cell_size = jnp.float32(world.cell_size)
+    cell = jnp.floor(position[::-1] / cell_size).astype(jnp.int32)
+    reached = _descend(distance, cell, planner.lookahead_cells)
+    stuck = jnp.all(reached == cell)
+    target = (reached[::-1].astype(jnp.float32) + 0.5) * cell_size
+    delta = target - position
+    path_angle = jnp.arctan2(delta[1], delta[0])
+
+    headings = jnp.arange(heading_count, dtype=jnp.int32)
+    heading_angles = headings.astype(jnp.float32) * jnp.float32(step_angle)
+    gaps = jnp.abs(_wrap_angle(path_angle - heading_angles))
+    clear = _forward_is_clear(distance, position, heading_angles, world)
+    if obstacles is not None:
+        ends = position + jnp.float32(world.forward_step) * jnp.stack(
+            [jnp.cos(heading_angles), jnp.sin(heading_angles)], axis=-1)
+        clear = clear & jax.vmap(lambda end: is_clear_segment(obstacles, position, end, world))(ends)
+    # Nearest clear heading; the tiny bonus makes the current heading win ties.
+    score = jnp.where(clear, gaps, INF) - jnp.where(headings == body_heading, 1e-4, 0.0)
+    best_clear = jnp.argmin(score)
+    # Any clear heading beats the reference rule: FORWARD into a wall would repeat forever.
+    use_clear = jnp.any(clear)
+    tolerance = math.radians(planner.forward_tolerance_degrees)
+
+    # The reference rule, toward the path itself.
+    body_angle = body_heading.astype(jnp.float32) * jnp.float32(step_angle)
+    difference = _wrap_angle(path_angle - body_angle)
+    reference = jnp.where(
+        jnp.abs(difference) <= tolerance, FORWARD, jnp.where(difference >= 0.0, TURN_LEFT, TURN_RIGHT)
+    )
+    # Toward the chosen clear heading: FORWARD once facing it, else the shorter turn.
+    turns = jnp.mod(best_clear - body_heading, heading_count)
+    toward_clear = jnp.where(turns == 0, FORWARD, jnp.where(turns * 2 < heading_count, TURN_LEFT, TURN_RIGHT))
+    current_ok = clear[body_heading] & (jnp.abs(difference) <= tolerance)
+    action = jnp.where(current_ok, FORWARD, jnp.where(use_clear, toward_clear, reference))
+    return jnp.where(stuck, TURN_LEFT, action).astype(jnp.int32)

@@ -1,0 +1,199 @@
+"""The heuristic module: the direction worth looking at (SPEC 6, paper 3.2 and Alg. 1).
+
+K points lie on a circle of radius r around the agent, at world angles camera + 2 pi i / K
+(i = 0 is the camera direction; ref). A point is *explorable* when its cell of the built global
+map is unexplored and its geodesic distance from the agent on the built map (free and
+unexplored cells navigable, occupied cells inflated by the agent radius) is below
+gamma = gamma_factor * r: nothing blocks the way there, and looking at it shows unknown space.
+theta* is the explorable point nearest to the camera direction, searched both ways: i = 0,
+then i = 1 (left, counter-clockwise) before i = K - 1 (right), then 2 before K - 2, and so on;
+a tie between the two sides goes to the left. If no point is explorable, theta* is the body
+direction shifted by +fallback_shift for an upcoming TURN_LEFT, -fallback_shift for TURN_RIGHT,
+and not shifted otherwise (ref; the paper uses the body direction).
+
+The geodesic distances need only the window of cells within gamma of the agent: the bounded
+wavefront (``geodesic.bounded_distance_field``, R = ceil(gamma / cell) relaxations) on the
+built map of that window alone.
+
+The networks receive theta* relative to the camera, discretised: ``relative_bin`` is
+floor((theta* - camera angle, wrapped to [0, 2 pi)) / (2 pi / direction_bins)), i.e. with the
+defaults 36 bins of 10 deg, bin 0 = [0, 10) deg counter-clockwise from the camera.
+
+Everything works on ONE environment and is jit- and vmap-able.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from jax import lax
+
+from jaxcam import geodesic, kinematics
+from jaxcam.config import CoreConfig
+
+
+@struct.dataclass
+class HeuristicResult:
+    """What the heuristic module found for one environment.
+
+    theta_star: float32[] world angle (radians, in [0, 2 pi)) of the heuristic direction.
+    relative_bin: int32[] in [0, direction_bins): theta* relative to the camera, discretised.
+    explorable: bool[K] per point (i = 0 at the camera direction, counter-clockwise).
+    point_distances: float32[K] geodesic distance (m) from the agent on the built map; +inf
+        where unreachable or at least gamma away (only distances below gamma are computed).
+    point_angles: float32[K] world angle (radians, in [0, 2 pi)) of each point.
+    """
+
+    theta_star: jax.Array
+    relative_bin: jax.Array
+    explorable: jax.Array
+    point_distances: jax.Array
+    point_angles: jax.Array
+
+
+def empty_result(config: CoreConfig) -> HeuristicResult:
+    """A result of the right shapes and dtypes (nothing explorable, theta* = 0), e.g. for the
+    initial state of a scan carry."""
+    points = config.heuristic.num_points
+    return HeuristicResult(
+        theta_star=jnp.float32(0.0),
+        relative_bin=jnp.int32(0),
+        explorable=jnp.zeros((points,), bool),
+        point_distances=jnp.full((points,), jnp.inf, jnp.float32),
+        point_angles=jnp.zeros((points,), jnp.float32),
+    )
+
+
+def search_order(num_points: int) -> np.ndarray:
+    """int32[K]: the point indices in the order theta* tries them: 0, 1, K-1, 2, K-2, ...
+    (nearest to the camera first; at equal angles the left, counter-clockwise, side first)."""
+    order = [0]
+    for step in range(1, num_points // 2 + 1):
+        order.append(step)
+        if num_points - step != step:
+            order.append(num_points - step)
+    return np.array(order[:num_points], dtype=np.int32)
+
+
+def radius_cells(config: CoreConfig) -> int:
+    """R of the bounded wavefront: every distance below gamma is exact (R * cell >= gamma)."""
+    return max(1, math.ceil(config.heuristic.gamma / config.world.cell_size - 1e-9))
+
+
+def _wrap_angle(angle):
+    return jnp.mod(angle, 2 * math.pi).astype(jnp.float32)
+
+
+def _check_inputs(global_map) -> None:
+    if global_map.ndim != 2:
+        raise ValueError(
+            f"global_map must be a 2-D uint8 grid [H, W], got shape {global_map.shape}; vmap over batches"
+        )
+
+
+def _distance_window(global_map, agent_cell, config: CoreConfig):
+    """(window float32[2R+1, 2R+1] metres, origin int32[2]): geodesic distance from the agent's
+    cell on the built map, exact below R cells (``geodesic.bounded_distance_field``).
+
+    Only a block of R + margin cells around the agent is read and turned into the built map
+    (``geodesic.built_map_free``, whose obstacle inflation needs the margin), so the cost does
+    not grow with the grid. The agent's own cell counts as free: the agent stands there, and a
+    valid position can lie in a cell whose centre is within the agent radius of an obstacle
+    (diagonally next to a corner), which would otherwise hide every point.
+    """
+    world = config.world
+    radius = radius_cells(config)
+    margin = math.ceil(world.agent_radius / world.cell_size) + 1
+    size = 2 * (radius + margin) + 1
+    height, width = global_map.shape
+    if height < size or width < size:
+        # Static shapes: only grids smaller than the block pay for padding (off the grid is an
+        # obstacle for the built map).
+        global_map = jnp.pad(
+            global_map, ((0, max(0, size - height)), (0, max(0, size - width))), constant_values=2
+        )
+        height, width = global_map.shape
+    # Slid inside the grid near its edges: the slid block still holds every in-grid cell
+    # within R + margin of the agent, and its cut edges stay more than R cells away.
+    origin = jnp.clip(agent_cell - (radius + margin), 0, jnp.array([height - size, width - size], jnp.int32))
+    block = lax.dynamic_slice(global_map, (origin[0], origin[1]), (size, size))
+    local_agent = agent_cell - origin
+    is_agent = (jnp.arange(size)[:, None] == local_agent[0]) & (jnp.arange(size)[None, :] == local_agent[1])
+    free = geodesic.built_map_free(block, world.agent_radius, world.cell_size) | is_agent
+    window, local_origin = geodesic.bounded_distance_field(free, local_agent, radius, world.cell_size)
+    return window, local_origin + origin
+
+
+def heuristic_direction(global_map, pose, upcoming_navigation_action, config: CoreConfig) -> HeuristicResult:
+    """theta* for one environment (SPEC 6).
+
+    global_map: uint8[H, W] (0 unexplored, 1 free, 2 occupied); pose: ``kinematics.Pose``;
+    upcoming_navigation_action: int32 (FORWARD, TURN_LEFT or TURN_RIGHT), used only when no
+    point is explorable; config: static ``CoreConfig``.
+    """
+    global_map = jnp.asarray(global_map)
+    _check_inputs(global_map)
+    heuristic_config = config.heuristic
+    world = config.world
+    cell_size = world.cell_size
+    points = heuristic_config.num_points
+    height, width = global_map.shape
+
+    position = jnp.asarray(pose.position, jnp.float32)
+    step = math.radians(world.heading_step_degrees)
+    camera_heading = jnp.mod(jnp.asarray(pose.camera_heading, jnp.int32), world.heading_count)
+    body_heading = jnp.mod(jnp.asarray(pose.body_heading, jnp.int32), world.heading_count)
+    camera_angle = camera_heading.astype(jnp.float32) * step
+
+    point_offsets = 2 * math.pi * np.arange(points) / points
+    point_angles = camera_angle + jnp.asarray(point_offsets, jnp.float32)
+    point_positions = position + heuristic_config.radius * jnp.stack(
+        [jnp.cos(point_angles), jnp.sin(point_angles)], -1
+    )
+    point_cells = jnp.floor(point_positions[:, ::-1] / cell_size).astype(jnp.int32)  # (row, col)
+
+    agent_cell = jnp.floor(position[::-1] / cell_size).astype(jnp.int32)
+    window, window_origin = _distance_window(global_map, agent_cell, config)
+    distances = geodesic.lookup_window(window, window_origin, point_cells)
+
+    inside = (
+        (point_cells[:, 0] >= 0)
+        & (point_cells[:, 0] < height)
+        & (point_cells[:, 1] >= 0)
+        & (point_cells[:, 1] < width)
+    )
+    flat = jnp.where(inside, point_cells[:, 0] * width + point_cells[:, 1], 0)
+    unexplored = inside & (global_map.reshape(-1)[flat] == 0)
+    explorable = unexplored & (distances < heuristic_config.gamma)
+
+    order = jnp.asarray(search_order(points))
+    ordered = explorable[order]
+    chosen = order[jnp.argmax(ordered)]
+    found = jnp.any(explorable)
+
+    # Relative angles in degrees from integers where possible, so that the bins are exact.
+    shift = heuristic_config.fallback_shift_degrees
+    action = jnp.asarray(upcoming_navigation_action, jnp.int32)
+    fallback_shift = jnp.where(
+        action == kinematics.TURN_LEFT, shift, jnp.where(action == kinematics.TURN_RIGHT, -shift, 0.0)
+    )
+    fallback_relative = (body_heading - camera_heading).astype(
+        jnp.float32
+    ) * world.heading_step_degrees + fallback_shift
+    point_relative = chosen.astype(jnp.float32) * (360.0 / points)
+    relative_degrees = jnp.mod(jnp.where(found, point_relative, fallback_relative), 360.0)
+    bins = heuristic_config.direction_bins
+    relative_bin = jnp.mod(jnp.floor(relative_degrees * (bins / 360.0) + 1e-4).astype(jnp.int32), bins)
+    theta_star = _wrap_angle(camera_angle + jnp.radians(relative_degrees))
+
+    return HeuristicResult(
+        theta_star=theta_star,
+        relative_bin=relative_bin,
+        explorable=explorable,
+        point_distances=distances.astype(jnp.float32),
+        point_angles=_wrap_angle(point_angles),
+    )

@@ -1,0 +1,87 @@
+"""``jaxcam.make``: build an environment and its params from names (gymnax's ``make`` habit).
+
+Scene families (SPEC 2): ``houseexpo`` (real plans; train / val / test), ``procgen``
+(procedural houses; train / val / test seeds disjoint) and ``transfer`` (a second, open-plan
+procedural style, test only, for transfer without fine-tuning). Episodes come from a saved
+evaluation set (``episode_set=``) or are sampled on the scenes from a seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from jaxcam import episodes as episode_module
+from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig
+from jaxcam.env import EnvConfig, EnvParams, MultiON
+from jaxcam.scenes import SceneBank, houseexpo, make_bank, procgen_split
+
+FAMILIES = ("houseexpo", "procgen", "transfer")
+DEFAULT_PROCEDURAL_SCENES = 64  # scenes of a procedural split when not told (ours)
+BANK_MULTIPLE = 8  # bank shapes are rounded up to this many cells (ours)
+
+
+def load_scenes(family: str = "houseexpo", split: str = "train", num_scenes: int | None = None) -> SceneBank:
+    """The scenes of a family's split as one padded device bank."""
+    if family == "houseexpo":
+        scenes = houseexpo(split)
+        if num_scenes is not None:
+            scenes = scenes[:num_scenes]
+        return make_bank(scenes, multiple=BANK_MULTIPLE)
+    if family in ("procgen", "transfer"):
+        return procgen_split(split, num_scenes or DEFAULT_PROCEDURAL_SCENES, family=family)
+    raise ValueError(f"unknown scene family {family!r}; use one of {', '.join(FAMILIES)}")
+
+
+def make(
+    name: str = "MultiON",
+    *,
+    family: str = "houseexpo",
+    split: str = "train",
+    num_scenes: int | None = None,
+    num_goals: int = 3,
+    mapper: str = "depth",
+    episode_set=None,
+    num_episodes: int = 256,
+    seed: int = 0,
+    config: EnvConfig | None = None,
+    progress: bool = False,
+    **overrides,
+) -> tuple[MultiON, EnvParams]:
+    """``(env, params)`` for ``name`` (only ``"MultiON"``).
+
+    ``episode_set``: an ``EpisodeSet`` or a path to a saved one (its scenes must be the
+    family's split); otherwise ``num_episodes`` are sampled from ``seed``. ``overrides`` set
+    fields of ``EnvConfig`` (``observe_rgbd=True``, ``reward="camera"``, ...) or of
+    ``EnvParams`` (``turn_penalty=0.0``, ...).
+    """
+    if name != "MultiON":
+        raise ValueError(f"unknown environment {name!r}; jaxcam provides 'MultiON'")
+    env_fields = {f.name for f in dataclasses.fields(EnvConfig)}
+    param_fields = {f.name for f in dataclasses.fields(EnvParams)} - {"scenes", "episodes"}
+    unknown = set(overrides) - env_fields - param_fields
+    if unknown:
+        raise ValueError(f"unknown option(s) {sorted(unknown)}; EnvConfig takes {sorted(env_fields)}, "
+                         f"EnvParams takes {sorted(param_fields)}")
+    if config is None:
+        config = EnvConfig(core=CoreConfig(map=MapConfig(mapper=mapper)), episode=EpisodeConfig(num_goals=num_goals))
+    config = config.replace(**{k: v for k, v in overrides.items() if k in env_fields}).validate()
+    if episode_set is not None and not isinstance(episode_set, episode_module.EpisodeSet):
+        episode_set = episode_module.EpisodeSet.load(episode_set)
+    if episode_set is not None and num_scenes is None:
+        num_scenes = len(episode_set.scene_names)  # the set names the scenes it was made on
+    scenes = load_scenes(family, split, num_scenes)
+    if episode_set is not None:
+        episode_set.check_compatible(config.episode.num_goals, scenes.shape, scenes.cell_size)
+        if tuple(episode_set.scene_names) != tuple(scenes.names):
+            raise ValueError("the episode set was made on other scenes than "
+                             f"{family}/{split}; load the set made for this family and split")
+        fields = episode_module.goal_fields(episode_set, scenes.navigable, progress=progress)
+    else:
+        episode_set, fields = episode_module.sample_episodes(
+            scenes.navigable, scenes.cell_size, num_episodes, seed, config.episode, scene_names=scenes.names,
+            progress=progress,
+        )
+    bank = episode_module.make_bank(episode_set, fields)
+    params = EnvParams(scenes=scenes, episodes=bank, **{k: v for k, v in overrides.items() if k in param_fields})
+    return MultiON(config), params
+

@@ -1,0 +1,51 @@
+"""Scenes: plan loading (PNG/NPY/ASCII), HouseExpo splits, procedural houses, the device bank.
+
+Families (SPEC 2):
+
+- ``houseexpo(split)``: 100 real plans, 61 train / 18 test / 21 val (fixed hash of the id).
+- ``procgen_split(split, num_scenes)``: procedural houses; train/val/test seeds are disjoint.
+- ``procgen_split("test", num_scenes, family="transfer")``: open-plan houses, test only, whose
+  layout statistics differ (``layout_statistics``).
+
+A ``Scene`` lives on the host; ``make_bank`` (or ``bucket_by_size`` when sizes differ a lot)
+pads scenes into a ``SceneBank`` on the device that environments index by scene id.
+"""
+
+from jaxcam.scenes.bank import Bucket, SceneBank, bank_shape, bucket_by_size, make_bank, padded_cell_count
+from jaxcam.scenes.houseexpo import HOUSEEXPO_SPLITS, houseexpo, houseexpo_ids, load_houseexpo_plan
+from jaxcam.scenes.layout import layout_statistics, scene_statistics, summarize
+from jaxcam.scenes.procedural import (
+    PROCGEN_FAMILIES,
+    HouseLayout,
+    generate_houses,
+    procgen,
+    procgen_split,
+    split_seeds,
+)
+from jaxcam.scenes.scene import Scene, downsample, from_ascii, load_plan
+
+__all__ = [
+    "HOUSEEXPO_SPLITS",
+    "PROCGEN_FAMILIES",
+    "Bucket",
+    "HouseLayout",
+    "Scene",
+    "SceneBank",
+    "bank_shape",
+    "bucket_by_size",
+    "downsample",
+    "from_ascii",
+    "generate_houses",
+    "houseexpo",
+    "houseexpo_ids",
+    "layout_statistics",
+    "load_houseexpo_plan",
+    "load_plan",
+    "make_bank",
+    "padded_cell_count",
+    "procgen",
+    "procgen_split",
+    "scene_statistics",
+    "split_seeds",
+    "summarize",
+]

@@ -1,0 +1,182 @@
+"""Pictures: top-down trajectories (the paper's Fig. 5), episode GIFs, exploration curves.
+
+Everything here only reads simulator output (``record_episode`` plays one episode and keeps
+per-step poses, maps and images); it needs matplotlib (``pip install jaxcam[viz]``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxcam import sensors
+from jaxcam.agents import Agent, PlannerCameraEnv
+from jaxcam.episodes import cell_centres
+from jaxcam.evaluate import rule_camera
+from jaxcam.registry import make
+
+
+def record_episode(agent: Agent, family: str, split: str, episode_set, episode_index: int = 0, seed: int = 0,
+                   num_steps: int = 500, images: bool = True) -> dict:
+    """Play one episode and return per-step NumPy arrays (positions, headings, maps, images)."""
+    from jaxcam.agents.planners import MAPPER_OF
+
+    env, params = make(family=family, split=split, num_goals=episode_set.num_goals, episode_set=episode_set,
+                       mapper=MAPPER_OF[agent.navigation], auto_reset=False, reward="camera", observe_rgbd=images)
+    wrapped = PlannerCameraEnv(env, agent.navigation)
+    init_camera, act = rule_camera(agent.camera, wrapped.agent_config, env.config.core.world.heading_step_degrees)
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), episode_index)
+    observation, state = wrapped.reset_to_episode(key, params, episode_index)
+
+    def body(carry, step_key):
+        observation, state, camera_state, done = carry
+        camera_key, env_key = jax.random.split(step_key)
+        action, camera_state = act(observation, camera_state, camera_key)
+        observation, state, _, terminated, truncated, info = wrapped.step(env_key, state, action, params)
+        frame = {"position": state.env.pose.position, "body_heading": state.env.pose.body_heading,
+                 "camera_heading": state.env.pose.camera_heading, "done": done | terminated | truncated,
+                 "goal_index": state.env.goal_index, "found": info["found"], "explored_area": info["explored_area"]}
+        if images:
+            frame |= {"rgb": observation["rgb"], "depth": observation["depth"], "map": state.env.global_map}
+        return (observation, state, camera_state, done | terminated | truncated), frame
+
+    run = jax.jit(lambda carry, keys: jax.lax.scan(body, carry, keys))
+    first = {"position": state.env.pose.position, "body_heading": state.env.pose.body_heading,
+             "camera_heading": state.env.pose.camera_heading}
+    (_, final, _, _), frames = run((observation, state, init_camera(), jnp.bool_(False)),
+                                   jax.random.split(key, num_steps))
+    frames = jax.tree_util.tree_map(np.asarray, frames)
+    done = frames["done"]
+    length = int(np.argmax(done)) + 1 if done.any() else num_steps
+    episode = {name: np.concatenate([np.asarray(first[name])[None], value[:length]])
+               if name in first else value[:length] for name, value in frames.items()}
+    scene = int(params.episodes.scene_index[episode_index])
+    episode |= {
+        "occupancy": np.asarray(params.scenes.occupancy[scene]),
+        "final_map": np.asarray(final.env.global_map),
+        "goals": np.asarray(cell_centres(params.episodes.goal_cells[episode_index], params.scenes.cell_size)),
+        "goal_colors": np.asarray(params.episodes.goal_colors[episode_index]),
+        "cell_size": params.scenes.cell_size,
+        "agent": agent.name,
+        "length": length,
+        "goals_found": int(episode["goal_index"][-1] + episode["found"][-1]),
+    }
+    return episode
+
+
+def _map_image(occupancy, global_map=None):
+    """RGB float image: walls dark, known free light, unexplored grey (global map if given)."""
+    image = np.where(occupancy[..., None], 0.15, 0.97) * np.ones(3)
+    if global_map is not None:
+        image = np.where((global_map == 0)[..., None], 0.75 * image + 0.1, image)
+        image = np.where((global_map == 2)[..., None], np.array([0.35, 0.1, 0.1]), image)
+    return image
+
+
+def trajectory_figure(episode: dict, path=None, arrow_every: int = 8):
+    """Top-down map with start, goals in order, path, body (black) and camera (orange) arrows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cell = episode["cell_size"]
+    occupancy = episode["occupancy"]
+    height, width = occupancy.shape
+    figure, axis = plt.subplots(figsize=(6, 6 * height / max(width, 1) + 0.6))
+    axis.imshow(_map_image(occupancy, episode.get("final_map")), origin="upper",
+                extent=(0, width * cell, height * cell, 0))
+    positions = episode["position"]
+    axis.plot(positions[:, 0], positions[:, 1], "-", color="tab:blue", lw=1.5, label="path")
+    axis.plot(*positions[0], "o", color="tab:green", ms=9, label="start")
+    colors = sensors.GOAL_COLORS[episode["goal_colors"]] / 255.0
+    for order, (goal, color) in enumerate(zip(episode["goals"], colors, strict=True), start=1):
+        axis.plot(*goal, "o", color=color, ms=12, mec="k")
+        axis.annotate(str(order), goal, ha="center", va="center", fontsize=8, color="k", weight="bold")
+    step = math.radians(30.0)
+    for index in range(0, len(positions), arrow_every):
+        x, y = positions[index]
+        for heading, color in ((episode["body_heading"][index], "k"), (episode["camera_heading"][index], "tab:orange")):
+            angle = heading * step
+            axis.arrow(x, y, 0.35 * math.cos(angle), 0.35 * math.sin(angle), color=color, width=0.02,
+                       head_width=0.1, length_includes_head=True)
+    axis.set_title(f"{episode['agent']}: {episode['goals_found']}/{len(episode['goals'])} goals in "
+                   f"{episode['length']} steps (black body, orange camera)")
+    axis.set_xlabel("x (m)")
+    axis.set_ylabel("y (m)")
+    axis.legend(loc="lower right", fontsize=8)
+    figure.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(path, dpi=120)
+        plt.close(figure)
+    return figure
+
+
+def episode_gif(episode: dict, path, every: int = 2, scale: int = 4) -> Path:
+    """GIF: the RGB view, the depth view and the built map with the agent, side by side."""
+    from PIL import Image, ImageDraw
+
+    frames = []
+    cell = episode["cell_size"]
+    for index in range(0, len(episode["rgb"]), every):
+        rgb = Image.fromarray(episode["rgb"][index]).resize((64 * scale, 64 * scale), Image.NEAREST)
+        depth = episode["depth"][index]
+        depth = np.uint8(255 * (1 - (depth - depth.min()) / max(float(np.ptp(depth)), 1e-6)))
+        depth = Image.fromarray(depth).resize((64 * scale, 64 * scale), Image.NEAREST).convert("RGB")
+        top = _map_image(episode["occupancy"], episode["map"][index])
+        top_image = Image.fromarray(np.uint8(255 * top))
+        side = 64 * scale
+        ratio = side / max(top_image.size)
+        top_image = top_image.resize((max(1, int(top_image.size[0] * ratio)), max(1, int(top_image.size[1] * ratio))),
+                                     Image.NEAREST)
+        canvas = Image.new("RGB", (3 * side, side), "white")
+        canvas.paste(rgb, (0, 0))
+        canvas.paste(depth, (side, 0))
+        canvas.paste(top_image, (2 * side, 0))
+        draw = ImageDraw.Draw(canvas)
+        x, y = episode["position"][index + 1] / cell * ratio
+        angle = episode["camera_heading"][index + 1] * math.radians(30)
+        draw.ellipse((2 * side + x - 4, y - 4, 2 * side + x + 4, y + 4), fill=(0, 90, 255))
+        draw.line((2 * side + x, y, 2 * side + x + 14 * math.cos(angle), y + 14 * math.sin(angle)),
+                  fill=(255, 140, 0), width=3)
+        frames.append(canvas)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=80, loop=0)
+    return path
+
+
+def curves_figure(summaries, path=None):
+    """Exploration curves of evaluation summaries: explored m^2, share with all goals seen, success."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for summary in summaries:
+        curves = summary["curves"]
+        steps = np.arange(1, len(curves["explored_area"]) + 1)
+        axes[0].plot(steps, curves["explored_area"], label=summary["agent"])
+        axes[1].plot(steps, 100 * np.asarray(curves["all_goals_seen"]), label=summary["agent"])
+        axes[2].plot(steps, curves["success_by_step"], label=summary["agent"])
+    for axis, label in zip(axes, ("explored area (m$^2$)", "episodes with every goal seen (%)",
+                                  "success within budget (%)"), strict=True):
+        axis.set_xlabel("step")
+        axis.set_ylabel(label)
+        axis.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    first = summaries[0]
+    figure.suptitle(f"{first['family']}/{first['split']}, {first['num_goals']}-ON, {first['num_episodes']} "
+                    f"episodes x {len(first['seeds'])} seeds")
+    figure.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(path, dpi=110)
+        plt.close(figure)
+    return figure

@@ -1,0 +1,166 @@
+"""The MultiON environment: gymnax-style API, episode rules, auto-reset and retracing."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxcam import episodes, kinematics
+from jaxcam.config import EpisodeConfig
+from jaxcam.env import EnvConfig, EnvParams, MultiON
+from jaxcam.scenes import from_ascii, make_bank
+
+ROOMS = """
+##############################
+#............#...............#
+#............#...............#
+#............#...............#
+#............................#
+#............................#
+#............#...............#
+#............#...............#
+#............#######..########
+#............#...............#
+#............#...............#
+#............................#
+#............#...............#
+#............#...............#
+##############################
+"""
+
+
+def _params(num_goals=2, num_episodes=8, seed=0, min_leg=0.6, scale=3):
+    # Each ASCII cell becomes scale x scale grid cells, so the rooms are a few metres wide.
+    text = "\n".join("".join(ch * scale for ch in line) for line in ROOMS.strip().splitlines() for _ in range(scale))
+    bank = make_bank([from_ascii(text, name="rooms")])
+    config = EpisodeConfig(num_goals=num_goals, min_leg_distance=min_leg)
+    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, num_episodes, seed, config,
+                                                   scene_names=bank.names, chunk_size=8)
+    return EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields)), config, episode_set
+
+
+@pytest.fixture(scope="module")
+def setting():
+    params, episode_config, episode_set = _params()
+    env = MultiON(EnvConfig(episode=episode_config, observe_rgbd=True, observe_object_map=True))
+    return env, params, episode_set
+
+
+def test_spaces_contain_observations_and_actions(setting):
+    env, params, _ = setting
+    observation, state = jax.jit(env.reset)(jax.random.PRNGKey(0), params)
+    space = env.observation_space(params)
+    assert bool(space.contains(observation))
+    assert observation["map"].shape == (50, 50) and observation["map"].dtype == jnp.uint8
+    assert observation["rgb"].shape == (64, 64, 3) and observation["depth"].dtype == jnp.float32
+    assert bool(env.action_space(params).contains(env.action_space(params).sample(jax.random.PRNGKey(1))))
+    step = jax.jit(env.step)
+    for index in range(5):
+        action = env.action_space(params).sample(jax.random.PRNGKey(index))
+        observation, state, reward, terminated, truncated, info = step(jax.random.PRNGKey(10 + index), state,
+                                                                       action, params)
+        assert bool(space.contains(observation))
+        assert reward.shape == () and terminated.dtype == jnp.bool_ and truncated.dtype == jnp.bool_
+        assert np.isfinite(float(reward)) and np.isfinite(float(info["camera_reward"]))
+        np.testing.assert_allclose(float(reward), float(info["camera_reward"] + info["navigation_reward"]),
+                                   rtol=1e-5, atol=1e-5)
+
+
+def test_step_traces_once(setting):
+    env, params, _ = setting
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def step(key, state, action, params):
+        return env.step(key, state, action, params)
+
+    _, state = env.reset(jax.random.PRNGKey(0), params)
+    for index in range(3):
+        step(jax.random.PRNGKey(index), state, jnp.array([index % 3, 0], jnp.int32), params)
+    # New reward scales are traced params: no recompilation.
+    step(jax.random.PRNGKey(9), state, jnp.array([0, 0], jnp.int32), params.replace(turn_penalty=0.0))
+
+
+def test_vmapped_step_equals_per_env(setting):
+    env, params, _ = setting
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    _, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    actions = jnp.array([[0, 0], [1, 2], [2, 1], [0, 1]], jnp.int32)
+    batched = jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
+    for index in range(4):
+        state = jax.tree_util.tree_map(lambda x, i=index: x[i], states)
+        single = env.step(keys[index], state, actions[index], params)
+        chex.assert_trees_all_close(jax.tree_util.tree_map(lambda x, i=index: x[i], batched), single, atol=1e-5)
+
+
+def test_found_switches_goal_and_finishing_terminates():
+    params, episode_config, _ = _params(num_goals=2)
+    env = MultiON(EnvConfig(episode=episode_config, auto_reset=False))
+    _, state = env.reset_to_episode(jax.random.PRNGKey(0), params, 0)
+    goals = episodes.cell_centres(params.episodes.goal_cells[0], params.scenes.cell_size)
+    # Teleport next to goal 1: the move (a turn) is scored at the new pose.
+    state = state.replace(pose=state.pose.replace(position=goals[0]))
+    _, state, reward, terminated, truncated, info = env.step(jax.random.PRNGKey(1), state,
+                                                             jnp.array([kinematics.TURN_LEFT, 0]), params)
+    assert bool(info["found"]) and int(state.goal_index) == 1 and not bool(terminated)
+    assert float(info["navigation_reward"]) > 2.9
+    state = state.replace(pose=state.pose.replace(position=goals[1]))
+    _, state, reward, terminated, truncated, info = env.step(jax.random.PRNGKey(2), state,
+                                                             jnp.array([kinematics.TURN_LEFT, 0]), params)
+    assert bool(terminated) and not bool(truncated)
+    assert float(info["success"]) == 1.0 and float(info["progress"]) == 1.0
+    assert float(info["navigation_reward"]) > 5.9
+
+
+def test_budget_truncates_and_auto_reset_starts_a_fresh_episode():
+    params, episode_config, _ = _params(num_goals=1)
+    env = MultiON(EnvConfig(episode=episode_config))
+    _, state = env.reset_to_episode(jax.random.PRNGKey(0), params, 0)
+    state = state.replace(time=jnp.int32(env.config.core.world.step_budget - 1))
+    _, new_state, _, terminated, truncated, info = env.step(jax.random.PRNGKey(1), state,
+                                                            jnp.array([kinematics.TURN_LEFT, 0]), params)
+    assert bool(truncated) and not bool(terminated)
+    assert int(new_state.time) == 0 and int(new_state.goal_index) == 0
+    assert float(new_state.path_length) == 0.0
+    assert float(info["success"]) == 0.0
+    # The fresh episode's map holds only its first view.
+    assert 0 < float(new_state.explored_area) < float(state.explored_area) + 100
+
+
+def test_saved_episode_set_reloads_identically(tmp_path):
+    _, _, episode_set = _params()
+    path = episode_set.save(tmp_path / "set.npz")
+    loaded = episodes.EpisodeSet.load(path)
+    assert loaded.fingerprint() == episode_set.fingerprint()
+    for name in ("scene_index", "start_position", "start_heading", "goal_cells", "goal_colors", "leg_distances"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(episode_set, name))
+    assert loaded.scene_names == episode_set.scene_names and loaded.grid_shape == episode_set.grid_shape
+
+
+def test_episode_set_for_another_setting_is_refused(tmp_path):
+    _, _, episode_set = _params(num_goals=2)
+    with pytest.raises(ValueError, match="2 goals"):
+        episode_set.check_compatible(3, episode_set.grid_shape, episode_set.cell_size)
+    with pytest.raises(ValueError, match="grid"):
+        episode_set.check_compatible(2, (10, 10), episode_set.cell_size)
+    (tmp_path / "bad.npz").write_bytes(b"not an episode set")
+    with pytest.raises(ValueError, match="not a jaxcam episode set"):
+        episodes.EpisodeSet.load(tmp_path / "bad.npz")
+
+
+def test_episodes_obey_the_leg_rule():
+    params, episode_config, episode_set = _params(num_goals=2, num_episodes=8)
+    legs = episode_set.leg_distances
+    assert np.all(legs >= episode_config.min_leg_distance) and np.all(legs <= episode_config.max_leg_distance)
+    navigable = np.asarray(params.scenes.navigable[0])
+    for cells in episode_set.goal_cells:
+        assert navigable[cells[:, 0], cells[:, 1]].all()
+    assert all(len(set(colors)) == len(colors) for colors in episode_set.goal_colors.tolist())
+
+
+def test_impossible_episode_rule_is_a_clear_error():
+    tiny = "\n".join(["#" * 12] + ["#" + "." * 10 + "#"] * 6 + ["#" * 12])
+    bank = make_bank([from_ascii(tiny, name="tiny")])
+    with pytest.raises(ValueError, match="too small"):
+        episodes.sample_episodes(bank.navigable, bank.cell_size, 4, 0, EpisodeConfig(num_goals=3), chunk_size=4)

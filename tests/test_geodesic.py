@@ -1,0 +1,538 @@
+"""Tests of jaxcam.geodesic: every kernel against SciPy Dijkstra on the same grid graph, the
+bounded window's guarantees, the no-corner-cutting rule, built-map navigability, and the
+path-following controller walking a point agent to its goal."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.sparse
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.sparse.csgraph import dijkstra
+
+from jaxcam import geodesic
+from jaxcam.config import CoreConfig
+
+CELL = 0.08
+_STEPS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+
+
+def reference_distance(free: np.ndarray, sources: np.ndarray, cell_size: float = CELL) -> np.ndarray:
+    """SciPy Dijkstra on the 8-connected graph of free cells, no corner cutting."""
+    height, width = free.shape
+    index = np.arange(height * width).reshape(height, width)
+    rows, cols, weights = [], [], []
+    for row_step, col_step in _STEPS:
+        for i in range(height):
+            for j in range(width):
+                a, b = i + row_step, j + col_step
+                if not (0 <= a < height and 0 <= b < width) or not (free[i, j] and free[a, b]):
+                    continue
+                if row_step and col_step and not (free[a, j] and free[i, b]):
+                    continue
+                rows.append(index[i, j])
+                cols.append(index[a, b])
+                weights.append(math.hypot(row_step, col_step) * cell_size)
+    graph = scipy.sparse.csr_matrix((weights, (rows, cols)), shape=(height * width, height * width))
+    starts = np.flatnonzero(sources & free)
+    if starts.size == 0:
+        return np.full((height, width), np.inf)
+    return dijkstra(graph, indices=starts, min_only=True).reshape(height, width)
+
+
+def random_grid(seed: int, shape, density: float, source_count: int):
+    """Random obstacles, plus a random solid block so that walls and rooms appear too."""
+    rng = np.random.default_rng(seed)
+    height, width = shape
+    free = rng.random((height, width)) >= density
+    top, left = rng.integers(0, height), rng.integers(0, width)
+    free[top : top + rng.integers(0, height), left : left + rng.integers(0, 3)] = False
+    sources = np.zeros((height, width), bool)
+    sources.flat[rng.integers(0, height * width, source_count)] = True
+    return free, sources
+
+
+def assert_matches(actual, expected):
+    actual = np.asarray(actual)
+    np.testing.assert_array_equal(np.isinf(actual), np.isinf(expected))
+    finite = np.isfinite(expected)
+    np.testing.assert_allclose(actual[finite], expected[finite], rtol=1e-4, atol=1e-6)
+
+
+# Few distinct shapes: every new shape (or radius) is a new compilation.
+SHAPES = ((1, 17), (16, 16), (11, 23))
+grid_cases = st.tuples(
+    st.integers(0, 2**31 - 1),
+    st.sampled_from(SHAPES),
+    st.sampled_from([0.0, 0.15, 0.3, 0.45]),
+    st.integers(1, 4),
+)
+
+
+@functools.cache
+def jitted_field(method):
+    return jax.jit(lambda free, sources: geodesic.distance_field(free, sources, CELL, method=method))
+
+
+@functools.cache
+def jitted_window(method, radius_cells):
+    return jax.jit(lambda free, cell: geodesic.bounded_distance_field(free, cell, radius_cells, CELL, method=method))
+
+
+@pytest.mark.parametrize("method", geodesic.DISTANCE_METHODS)
+@settings(max_examples=25, deadline=None)
+@given(case=grid_cases)
+def test_distance_field_equals_dijkstra(method, case):
+    free, sources = random_grid(*case)
+    actual = jitted_field(method)(free, sources)
+    assert_matches(actual, reference_distance(free, sources))
+
+
+@pytest.mark.parametrize("method", geodesic.DISTANCE_METHODS)
+def test_distance_field_on_a_maze_needing_many_sweeps(method):
+    # A serpentine corridor: the path turns back 5 times, so sweeps need several rounds.
+    free = np.ones((21, 21), bool)
+    for wall, row in enumerate(range(3, 21, 4)):
+        free[row, :] = False
+        free[row, 1 if wall % 2 else -2] = True
+    sources = np.zeros_like(free)
+    sources[0, 0] = True
+    actual = geodesic.distance_field(free, sources, CELL, method=method)
+    assert_matches(actual, reference_distance(free, sources))
+    assert np.asarray(actual)[20, 0] > 60 * CELL
+
+
+@pytest.mark.parametrize("method", geodesic.RELAX_METHODS)
+def test_relax_cells_bounds_from_above_then_converges(method):
+    free, sources = random_grid(11, (16, 16), 0.3, 2)
+    truth = reference_distance(free, sources, 1.0)
+    relax = jax.jit(lambda d, f: geodesic.relax_cells(d, f, 1, method=method))
+    current = np.asarray(geodesic.initial_cells(free, sources))
+    for _ in range(16 * 16):
+        following = np.asarray(relax(current, free))
+        finite = np.isfinite(following)
+        assert np.all(following[finite] >= truth[finite] * (1 - 1e-6))  # real path lengths only
+        assert np.all(following <= current)
+        if np.array_equal(following, current):
+            break
+        current = following
+    assert_matches(current * CELL, truth * CELL)
+
+
+def test_distance_field_ignores_sources_on_obstacles_and_marks_unreachable():
+    free = np.array([[1, 1, 0, 1], [1, 1, 0, 1]], bool)
+    sources = np.array([[1, 0, 1, 0], [0, 0, 0, 0]], bool)
+    for method in geodesic.DISTANCE_METHODS:
+        distance = np.asarray(geodesic.distance_field(free, sources, CELL, method=method))
+        assert distance[0, 0] == 0.0
+        assert np.isinf(distance[:, 2]).all()  # obstacle column, its source ignored
+        assert np.isinf(distance[:, 3]).all()  # cut off by the wall
+        assert distance[1, 1] == pytest.approx(math.sqrt(2) * CELL)
+
+
+@pytest.mark.parametrize("method", geodesic.DISTANCE_METHODS)
+def test_no_corner_cutting(method):
+    free = np.array([[1, 0], [0, 1]], bool)
+    sources = np.array([[1, 0], [0, 0]], bool)
+    distance = np.asarray(geodesic.distance_field(free, sources, CELL, method=method))
+    assert np.isinf(distance[1, 1])  # only a diagonal connects them, and it cuts two corners
+    free = np.array([[1, 1], [0, 1]], bool)
+    distance = np.asarray(geodesic.distance_field(free, sources, CELL, method=method))
+    assert distance[1, 1] == pytest.approx(2 * CELL)  # around the corner, not sqrt(2)
+
+
+def test_distance_field_rejects_bad_input():
+    with pytest.raises(ValueError, match="method"):
+        geodesic.distance_field(np.ones((3, 3), bool), np.ones((3, 3), bool), CELL, method="astar")
+    with pytest.raises(ValueError, match="sources"):
+        geodesic.distance_field(np.ones((3, 3), bool), np.ones((3, 4), bool), CELL)
+    with pytest.raises(ValueError, match="2-D"):
+        geodesic.distance_field(np.ones((2, 3, 3), bool), np.ones((2, 3, 3), bool), CELL)
+
+
+def expected_window(free, source_cell, radius_cells, cell_size=CELL):
+    """The contract, from Dijkstra: exact up to R cells, +inf beyond; window centred."""
+    height, width = free.shape
+    sources = np.zeros_like(free)
+    if 0 <= source_cell[0] < height and 0 <= source_cell[1] < width:
+        sources[source_cell[0], source_cell[1]] = True
+    truth = reference_distance(free, sources, cell_size)
+    margin = radius_cells + 2
+    padded = np.pad(truth, margin, constant_values=np.inf)
+    top, left = source_cell[0] - radius_cells + margin, source_cell[1] - radius_cells + margin
+    window = padded[top : top + 2 * radius_cells + 1, left : left + 2 * radius_cells + 1]
+    kept = np.where(window <= radius_cells * cell_size * (1 + 1e-6), window, np.inf)
+    return kept, truth
+
+
+@pytest.mark.parametrize("method", geodesic.BOUNDED_METHODS)
+@settings(max_examples=25, deadline=None)
+@given(case=grid_cases, radius_cells=st.sampled_from([2, 9]), source_seed=st.integers(0, 2**31 - 1))
+def test_bounded_window_equals_dijkstra_up_to_radius(method, case, radius_cells, source_seed):
+    free, _ = random_grid(*case)
+    height, width = free.shape
+    rng = np.random.default_rng(source_seed)
+    # Sources near and past the edges too: the window must treat off-grid cells as walls.
+    source_cell = np.array([rng.integers(-2, height + 2), rng.integers(-2, width + 2)], np.int32)
+    window, origin = jitted_window(method, radius_cells)(free, source_cell)
+    expected, truth = expected_window(free, source_cell, radius_cells)
+    np.testing.assert_array_equal(np.asarray(origin), source_cell - radius_cells)
+    assert_matches(window, expected)
+    # Never below the truth, wherever it is finite.
+    cells = np.stack(np.meshgrid(np.arange(height), np.arange(width), indexing="ij"), -1)
+    looked_up = np.asarray(geodesic.lookup_window(window, origin, cells))
+    assert np.all(looked_up >= truth * (1 - 1e-5) - 1e-6)
+
+
+def test_bounded_window_is_exact_at_the_radius_in_open_space():
+    # In an open room a straight line of R steps costs exactly R cells: kept, and exact.
+    radius_cells = 12
+    free = np.ones((40, 40), bool)
+    for method in geodesic.BOUNDED_METHODS:
+        window, origin = geodesic.bounded_distance_field(free, np.array([20, 20]), radius_cells, CELL, method=method)
+        window = np.asarray(window)
+        assert window[radius_cells, 0] == pytest.approx(radius_cells * CELL, rel=1e-5)
+        assert window[0, 0] == np.inf  # 12 diagonal steps cost 17 cells > R
+        expected, _ = expected_window(free, (20, 20), radius_cells)
+        assert_matches(window, expected)
+
+
+def test_bounded_window_larger_radius_uses_the_coarser_int16_pair():
+    # R = 80 is past 577/408 (80 * 408 overflows the int16 range) and takes 239/169.
+    assert geodesic._int16_step_costs(78) == (408, 577)
+    assert geodesic._int16_step_costs(80) == (169, 239)
+    assert geodesic._int16_step_costs(191) is None  # float32 from here on: the "ball" kernel
+    free = np.ones((5, 120), bool)
+    free[2, 1:-1] = False
+    window, _ = geodesic.bounded_distance_field(free, np.array([0, 3]), 80, CELL)
+    expected, _ = expected_window(free, (0, 3), 80)
+    assert_matches(window, expected)
+    assert np.isfinite(np.asarray(window)).sum() > 150  # along both rows and round the end
+
+
+def test_bounded_rejects_bad_radius_and_method():
+    with pytest.raises(ValueError, match="radius_cells"):
+        geodesic.bounded_distance_field(np.ones((5, 5), bool), np.array([2, 2]), 0, CELL)
+    with pytest.raises(ValueError, match="radius_cells"):
+        geodesic.bounded_distance_field(np.ones((5, 5), bool), np.array([2, 2]), 2.5, CELL)
+    with pytest.raises(ValueError, match="method"):
+        geodesic.bounded_distance_field(np.ones((5, 5), bool), np.array([2, 2]), 2, CELL, method="fast")
+
+
+def test_lookup_window_outside_is_inf():
+    window = jnp.arange(9.0).reshape(3, 3)
+    cells = jnp.array([[10, 20], [11, 21], [9, 20], [13, 20], [10, 23]])
+    values = np.asarray(geodesic.lookup_window(window, jnp.array([10, 20]), cells))
+    np.testing.assert_array_equal(values, [0.0, 4.0, np.inf, np.inf, np.inf])
+
+
+def brute_force_inflation(occupancy, agent_radius, cell_size):
+    """A cell centre is blocked when any obstacle square (off-grid included) is within r (the
+    rule of jaxcam.grid and jaxcam.kinematics: distance <= r)."""
+    height, width = occupancy.shape
+    reach = int(math.ceil(agent_radius / cell_size)) + 1
+    blocked = occupancy.copy()
+    for i in range(height):
+        for j in range(width):
+            for a in range(i - reach, i + reach + 1):
+                for b in range(j - reach, j + reach + 1):
+                    obstacle = not (0 <= a < height and 0 <= b < width) or occupancy[a, b]
+                    gap = math.hypot(max(abs(a - i) - 0.5, 0.0), max(abs(b - j) - 0.5, 0.0)) * cell_size
+                    if obstacle and gap <= agent_radius * (1 + 1e-9):
+                        blocked[i, j] = True
+    return blocked
+
+
+@pytest.mark.parametrize("agent_radius", [0.0, 0.04, 0.10, 0.19, 0.3])
+def test_built_map_free_inflates_occupied_only(agent_radius):
+    rng = np.random.default_rng(7)
+    global_map = rng.choice(np.array([0, 1, 2], np.uint8), size=(12, 13), p=[0.4, 0.5, 0.1])
+    free = np.asarray(geodesic.built_map_free(global_map, agent_radius, CELL))
+    np.testing.assert_array_equal(free, ~brute_force_inflation(global_map == 2, agent_radius, CELL))
+    # Unexplored counts as navigable: an all-unexplored map is free away from the border.
+    assert np.asarray(geodesic.built_map_free(np.zeros((6, 6), np.uint8), 0.1, CELL))[1:-1, 1:-1].all()
+
+
+@functools.cache
+def jitted_from_map_pair(radius_cells, agent_radius):
+    def both(global_map, source_cell):
+        free = geodesic.built_map_free(global_map, agent_radius, CELL)
+        expected = geodesic.bounded_distance_field(free, source_cell, radius_cells, CELL)
+        actual = geodesic.bounded_distance_from_map(global_map, source_cell, radius_cells, agent_radius, CELL)
+        return expected, actual
+
+    return jax.jit(both)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    radius_cells=st.sampled_from([1, 8]),
+    agent_radius=st.sampled_from([0.0, 0.1, 0.3]),
+)
+def test_bounded_distance_from_map_equals_full_pipeline(seed, radius_cells, agent_radius):
+    rng = np.random.default_rng(seed)
+    global_map = rng.choice(np.array([0, 1, 2], np.uint8), size=(15, 17), p=[0.3, 0.6, 0.1])
+    source_cell = np.array([rng.integers(-1, 16), rng.integers(-1, 18)], np.int32)
+    expected, actual = jitted_from_map_pair(radius_cells, agent_radius)(global_map, source_cell)
+    np.testing.assert_array_equal(np.asarray(actual[1]), np.asarray(expected[1]))
+    np.testing.assert_array_equal(np.asarray(actual[0]), np.asarray(expected[0]))
+
+
+def test_bounded_distance_from_map_source_free():
+    # An agent diagonal to an obstacle corner: its cell centre is inflated, its position valid.
+    global_map = np.ones((12, 12), np.uint8)
+    global_map[4, 4] = 2
+    source = np.array([5, 5])
+    blocked, _ = geodesic.bounded_distance_from_map(global_map, source, 4, 0.1, CELL)
+    assert np.isinf(np.asarray(blocked)).all()
+    window, origin = geodesic.bounded_distance_from_map(global_map, source, 4, 0.1, CELL, source_free=True)
+    free = np.array(geodesic.built_map_free(global_map, 0.1, CELL))
+    free[5, 5] = True
+    expected, _ = expected_window(free, (5, 5), 4)
+    assert_matches(window, expected)
+    assert np.isfinite(np.asarray(window)).sum() > 20
+
+
+# ----------------------------------------------------------------------------- path following
+
+ROOMS = """
+##########################
+#..........#.............#
+#..........#.............#
+#..........#.............#
+#......................###
+#..........#.............#
+#..........#######..######
+#..........#.............#
+#..........#.............#
+###.########.............#
+#........................#
+#........................#
+##########################
+"""
+
+CORRIDOR = """
+####################
+#..................#
+#..................#
+################...#
+#..................#
+#..................#
+#...################
+#..................#
+#..................#
+####################
+"""
+
+
+def ascii_free(text: str, scale: int) -> np.ndarray:
+    """'#' wall, '.' free; each character becomes scale x scale cells."""
+    rows = [line for line in text.strip("\n").splitlines()]
+    grid = np.array([[char == "#" for char in line] for line in rows])
+    return np.kron(grid, np.ones((scale, scale), bool))
+
+
+def walk(occupancy, start_xy, start_heading, goal_cell, config, max_steps=400):
+    """Simulate a point agent on the inflated grid: FORWARD 0.25 m unless the swept segment
+    enters a blocked cell (then it stays and the collision is counted), turns of 30 degrees.
+    Returns (steps, collisions) on arrival within one FORWARD of the goal."""
+    world = config.world
+    free = np.asarray(
+        geodesic.built_map_free(np.where(occupancy, 2, 1).astype(np.uint8), world.agent_radius, world.cell_size)
+    )
+    sources = np.zeros_like(free)
+    sources[goal_cell] = True
+    distance = geodesic.distance_field(free, sources, world.cell_size)
+    field = np.asarray(distance)
+    act = jax.jit(lambda position, heading: geodesic.navigation_action(distance, position, heading, config))
+    position, heading = np.array(start_xy, np.float32), int(start_heading)
+    collisions = 0
+    for step in range(max_steps):
+        cell = (int(position[1] // world.cell_size), int(position[0] // world.cell_size))
+        # Steps of 0.25 m cannot land on one 0.08 m cell: arriving means within one step.
+        if field[cell] <= world.forward_step:
+            return step, collisions
+        action = int(act(jnp.asarray(position), jnp.int32(heading)))
+        if action == geodesic.FORWARD:
+            angle = math.radians(heading * world.heading_step_degrees)
+            moved = position + world.forward_step * np.array([math.cos(angle), math.sin(angle)], np.float32)
+            samples = np.linspace(position, moved, 26)
+            cells = np.floor(samples[:, ::-1] / world.cell_size).astype(int)
+            if free[cells[:, 0], cells[:, 1]].all():
+                position = moved
+            else:
+                collisions += 1
+        elif action == geodesic.TURN_LEFT:
+            heading = (heading + 1) % world.heading_count
+        else:
+            heading = (heading - 1) % world.heading_count
+    raise AssertionError(f"did not reach {goal_cell} in {max_steps} steps from {start_xy}")
+
+
+@pytest.mark.parametrize(
+    "text, scale, start_xy, heading, goal_cell",
+    [
+        (ROOMS, 3, (0.4, 0.4), 0, (30, 70)),  # across both doors into the far room
+        (ROOMS, 3, (5.5, 2.6), 6, (4, 4)),  # back, facing away
+        (CORRIDOR, 3, (0.4, 0.4), 3, (22, 5)),  # along the serpentine, back and forth
+        (CORRIDOR, 3, (4.4, 0.4), 5, (22, 5)),
+    ],
+)
+def test_controller_walks_to_the_goal(text, scale, start_xy, heading, goal_cell):
+    occupancy = ascii_free(text, scale)
+    steps, collisions = walk(occupancy, start_xy, heading, goal_cell, CoreConfig())
+    assert collisions <= 2
+    assert steps < 400
+
+
+def test_controller_actions():
+    config = CoreConfig()
+    free = np.ones((20, 20), bool)
+    sources = np.zeros_like(free)
+    sources[10, 18] = True  # goal due east (+x) of (10, 10)
+    distance = geodesic.distance_field(free, sources, CELL)
+    position = jnp.array([10.5 * CELL, 10.5 * CELL])
+    controller = jax.jit(lambda field, where, heading: geodesic.navigation_action(field, where, heading, config))
+    action = lambda heading, where=position, field=distance: int(  # noqa: E731
+        controller(field, where, jnp.int32(heading))
+    )
+    assert action(0) == geodesic.FORWARD
+    assert action(1) == geodesic.TURN_RIGHT  # heading 30 deg, path at 0: turn right (negative)
+    assert action(11) == geodesic.TURN_LEFT
+    assert action(3) == geodesic.TURN_RIGHT
+    # On the goal: turn in place. Cut off (+inf everywhere around): the same fallback.
+    assert action(0, jnp.array([18.5 * CELL, 10.5 * CELL])) == geodesic.TURN_LEFT
+    walled = jnp.full((20, 20), jnp.inf)
+    assert action(0, position, walled) == geodesic.TURN_LEFT
+
+
+def test_descent_target_and_off_field_escape():
+    free = np.ones((9, 9), bool)
+    free[4, 2:7] = False
+    sources = np.zeros_like(free)
+    sources[8, 4] = True
+    distance = geodesic.distance_field(free, sources, CELL)
+    # From above the wall the descent goes around it, never through it.
+    target = np.asarray(geodesic.descent_target(distance, jnp.array([2, 4]), 20, CELL))
+    np.testing.assert_allclose(target, [4.5 * CELL, 8.5 * CELL], rtol=1e-6)
+    # Standing on a blocked cell (+inf), the first step leaves for the lowest open neighbour.
+    target = np.asarray(geodesic.descent_target(distance, jnp.array([4, 4]), 1, CELL))
+    assert target[1] == pytest.approx(5.5 * CELL)
+
+
+# ----------------------------------------------------------------------------- jit and vmap
+
+
+def assert_traces_once(function, first_arguments, second_arguments):
+    """Jit ``function`` and call it on two argument sets of equal shapes: one trace only."""
+    chex.clear_trace_counter()
+    jitted = jax.jit(chex.assert_max_traces(function, n=1))
+    jax.block_until_ready(jitted(*first_arguments))
+    jax.block_until_ready(jitted(*second_arguments))
+
+
+def test_each_entry_point_traces_once():
+    free, sources = random_grid(3, (16, 16), 0.2, 2)
+    other_free, other_sources = random_grid(4, (16, 16), 0.3, 1)
+    config = CoreConfig()
+    for method in geodesic.DISTANCE_METHODS:
+        assert_traces_once(
+            lambda f, s, method=method: geodesic.distance_field(f, s, CELL, method=method),
+            (free, sources),
+            (other_free, other_sources),
+        )
+    for method in geodesic.BOUNDED_METHODS:
+        assert_traces_once(
+            lambda f, c, method=method: geodesic.bounded_distance_field(f, c, 5, CELL, method=method),
+            (free, jnp.array([3, 4])),
+            (other_free, jnp.array([5, 6])),
+        )
+    maps = (jnp.zeros((16, 16), jnp.uint8), jnp.ones((16, 16), jnp.uint8))
+    assert_traces_once(
+        lambda m, c: geodesic.bounded_distance_from_map(m, c, 5, 0.1, CELL),
+        (maps[0], jnp.array([3, 4])),
+        (maps[1], jnp.array([5, 4])),
+    )
+    assert_traces_once(lambda m: geodesic.built_map_free(m, 0.1, CELL), (maps[0],), (maps[1],))
+    assert_traces_once(
+        lambda d, f: geodesic.relax_cells(d, f, 2),
+        (geodesic.initial_cells(free, sources), free),
+        (geodesic.initial_cells(other_free, other_sources), other_free),
+    )
+    distance = geodesic.distance_field(free, sources, CELL)
+    assert_traces_once(
+        lambda d, p, h: geodesic.navigation_action(d, p, h, config),
+        (distance, jnp.array([0.3, 0.4]), jnp.int32(0)),
+        (distance * 2, jnp.array([0.5, 0.4]), jnp.int32(3)),
+    )
+    assert_traces_once(
+        lambda d, c: geodesic.descent_target(d, c, 4, CELL),
+        (distance, jnp.array([1, 2])),
+        (distance * 2, jnp.array([3, 2])),
+    )
+    assert_traces_once(
+        geodesic.lookup_window,
+        (jnp.zeros((3, 3)), jnp.array([0, 0]), jnp.zeros((4, 2), jnp.int32)),
+        (jnp.ones((3, 3)), jnp.array([1, 0]), jnp.ones((4, 2), jnp.int32)),
+    )
+
+
+def test_vmap_equals_loop():
+    batch = [random_grid(seed, (14, 15), 0.25, 2) for seed in range(5)]
+    free = np.stack([case[0] for case in batch])
+    sources = np.stack([case[1] for case in batch])
+    cells = np.array([[1, 2], [7, 7], [0, 14], [13, 0], [20, 3]], np.int32)
+    global_maps = np.where(free, 1, 2).astype(np.uint8)
+    positions = np.array([[0.1, 0.2], [0.5, 0.6], [0.9, 0.3], [0.2, 1.0], [1.1, 0.9]], np.float32)
+    headings = np.array([0, 3, 6, 9, 11], np.int32)
+    config = CoreConfig()
+
+    def compare(function, *arguments):
+        batched = jax.jit(jax.vmap(function))(*arguments)
+        single = jax.jit(function)
+        looped = [single(*(argument[index] for argument in arguments)) for index in range(len(arguments[0]))]
+        stacked = jax.tree.map(lambda *leaves: np.stack(leaves), *looped)
+        chex.assert_trees_all_close(batched, stacked)
+
+    # batch_minor=True (the CPU default of the full-grid kernels) replaces vmap's batching by a
+    # batch-minor kernel: check both layouts (the methods share the layout code).
+    layouts = [("sweep", True), ("sweep", False), ("jacobi", True)]
+    for method, minor in layouts:
+        compare(
+            lambda f, s, method=method, minor=minor: geodesic.distance_field(
+                f, s, CELL, method=method, batch_minor=minor
+            ),
+            free,
+            sources,
+        )
+    layouts = [("ball_int16", False), ("ball_int16", True), ("jacobi", False)]
+    for method, minor in layouts:
+        compare(
+            lambda f, c, method=method, minor=minor: geodesic.bounded_distance_field(
+                f, c, 4, CELL, method=method, batch_minor=minor
+            ),
+            free,
+            cells,
+        )
+    compare(lambda m, c: geodesic.bounded_distance_from_map(m, c, 4, 0.1, CELL), global_maps, cells)
+    # One argument batched, the other shared: the batch-minor rule broadcasts the shared one.
+    shared = jax.jit(jax.vmap(lambda s: geodesic.distance_field(free[0], s, CELL)))(sources)
+    single = jax.jit(lambda s: geodesic.distance_field(free[0], s, CELL))
+    for index in range(len(sources)):
+        np.testing.assert_array_equal(shared[index], single(sources[index]))
+    compare(lambda m: geodesic.built_map_free(m, 0.1, CELL), global_maps)
+    starts = jax.vmap(geodesic.initial_cells)(free, sources)
+    compare(lambda d, f: geodesic.relax_cells(d, f, 2, batch_minor=True), starts, free)
+    distances = jax.vmap(lambda f, s: geodesic.distance_field(f, s, CELL))(free, sources)
+    compare(lambda d, p, h: geodesic.navigation_action(d, p, h, config), distances, positions, headings)
+    compare(lambda d, c: geodesic.descent_target(d, c, 3, CELL), distances, cells)
+    windows, origins = jax.vmap(lambda f, c: geodesic.bounded_distance_field(f, c, 4, CELL))(free, cells)
+    compare(geodesic.lookup_window, windows, origins, np.broadcast_to(cells[None], (5, 5, 2)))
