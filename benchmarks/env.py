@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled

@@ -55,9 +55,12 @@ def record_episode(agent: Agent, family: str, split: str, episode_set, episode_i
     episode = {name: np.concatenate([np.asarray(first[name])[None], value[:length]])
                if name in first else value[:length] for name, value in frames.items()}
     scene = int(params.episodes.scene_index[episode_index])
+    rows, cols = (int(n) for n in np.asarray(params.scenes.extent[scene]))  # the scene without its padding
+    if images:
+        episode["map"] = episode["map"][:, :rows, :cols]
     episode |= {
-        "occupancy": np.asarray(params.scenes.occupancy[scene]),
-        "final_map": np.asarray(final.env.global_map),
+        "occupancy": np.asarray(params.scenes.occupancy[scene])[:rows, :cols],
+        "final_map": np.asarray(final.env.global_map)[:rows, :cols],
         "goals": np.asarray(cell_centres(params.episodes.goal_cells[episode_index], params.scenes.cell_size)),
         "goal_colors": np.asarray(params.episodes.goal_colors[episode_index]),
         "cell_size": params.scenes.cell_size,

@@ -1,0 +1,154 @@
+"""Planner agents, rule-based cameras, the planner wrapper and the evaluation sweep."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxcam import episodes, evaluate
+from jaxcam.agents import Agent, CameraInput, PlannerCameraEnv, camera_action, initial_camera_state
+from jaxcam.config import EpisodeConfig
+from jaxcam.env import EnvConfig, EnvParams, MultiON
+from jaxcam.kinematics import FORWARD, KEEP, TURN_CAMERA_LEFT, TURN_CAMERA_RIGHT, TURN_LEFT, TURN_RIGHT
+from jaxcam.scenes import from_ascii, make_bank
+
+HOUSE = """
+########################
+#..........#...........#
+#..........#...........#
+#......................#
+#..........#...........#
+#..........#####..######
+#..........#...........#
+#......................#
+#..........#...........#
+########################
+"""
+
+
+@pytest.fixture(scope="module")
+def house():
+    text = "\n".join("".join(ch * 4 for ch in line) for line in HOUSE.strip().splitlines() for _ in range(4))
+    bank = make_bank([from_ascii(text, name="house")])
+    config = EpisodeConfig(num_goals=2)
+    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 6, 1, config,
+                                                   scene_names=bank.names, chunk_size=6)
+    return bank, config, episode_set, fields
+
+
+def _planner_env(house, navigation, mapper):
+    bank, config, episode_set, fields = house
+    core = EnvConfig().core
+    core = core.replace(map=core.map.__class__(mapper=mapper))
+    env = MultiON(EnvConfig(core=core, episode=config, auto_reset=False, reward="camera"))
+    params = EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields))
+    return PlannerCameraEnv(env, navigation), params
+
+
+def _sweep(house, agent_name, seed=0, steps=300):
+    agent = Agent.parse(agent_name)
+    from jaxcam.agents import MAPPER_OF
+
+    wrapped, params = _planner_env(house, agent.navigation, MAPPER_OF[agent.navigation])
+    camera = evaluate.rule_camera(agent.camera, wrapped.agent_config, 30.0)
+    sweep = evaluate.make_sweep(wrapped, camera, steps)
+    count = house[2].num_episodes
+    keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed), i) for i in range(count)])
+    record, curves = sweep(params, jnp.arange(count, dtype=jnp.int32), keys)
+    return jax.tree_util.tree_map(np.asarray, record), jax.tree_util.tree_map(np.asarray, curves)
+
+
+def test_oracle_finds_every_goal_on_a_hand_made_house(house):
+    record, _ = _sweep(house, "oracle+fixed")
+    assert record["success"].min() == 1.0
+    assert np.all(record["spl"] > 0.5)
+
+
+def test_planners_find_goals_and_metrics_obey_their_bounds(house):
+    for name in ("occant+heuristic", "fbe+random"):
+        record, curves = _sweep(house, name)
+        assert record["progress"].mean() >= 0.5, name
+        assert np.all(record["spl"] <= record["success"] + 1e-6)
+        assert np.all(record["ppl"] <= record["progress"] + 1e-6)
+        area = curves["explored_area"]
+        assert np.all(np.diff(area, axis=1) >= -1e-4), "explored area never shrinks within an episode"
+
+
+def test_evaluation_with_one_seed_is_bit_identical_on_rerun(house):
+    first, _ = _sweep(house, "fbe+random", seed=3, steps=60)
+    second, _ = _sweep(house, "fbe+random", seed=3, steps=60)
+    for name in first:
+        np.testing.assert_array_equal(first[name], second[name])
+
+
+def _input(relative, upcoming, angle=0.0):
+    return CameraInput(relative_heading=jnp.int32(relative), upcoming_navigation_action=jnp.int32(upcoming),
+                       heuristic_relative_angle=jnp.float32(angle), key=jax.random.PRNGKey(0))
+
+
+def test_fixed_camera_follows_the_body_without_the_motor():
+    state = initial_camera_state()
+    assert int(camera_action("fixed", _input(0, FORWARD), state)[0]) == KEEP
+    assert int(camera_action("fixed", _input(0, TURN_LEFT), state)[0]) == TURN_CAMERA_LEFT
+    assert int(camera_action("fixed", _input(0, TURN_RIGHT), state)[0]) == TURN_CAMERA_RIGHT
+
+
+def test_swing_stays_within_ninety_degrees_and_reverses():
+    state = initial_camera_state()
+    relative = 0
+    seen = []
+    for _ in range(30):
+        action, state = camera_action("swing", _input(relative, FORWARD), state)
+        relative = (relative + {KEEP: 0, TURN_CAMERA_LEFT: 1, TURN_CAMERA_RIGHT: -1}[int(action)]) % 12
+        signed = relative - 12 if relative > 6 else relative
+        seen.append(signed)
+        assert abs(signed) <= 3
+    assert max(seen) == 3 and min(seen) == -3
+
+
+def test_heuristic_camera_turns_toward_theta_star():
+    state = initial_camera_state()
+    assert int(camera_action("heuristic", _input(0, FORWARD, 0.8), state)[0]) == TURN_CAMERA_LEFT
+    assert int(camera_action("heuristic", _input(0, FORWARD, -0.8), state)[0]) == TURN_CAMERA_RIGHT
+    assert int(camera_action("heuristic", _input(0, FORWARD, 0.2), state)[0]) == KEEP
+
+
+def test_unknown_names_are_clear_errors():
+    with pytest.raises(ValueError, match="navigation policy"):
+        Agent.parse("astar+fixed")
+    with pytest.raises(ValueError, match="camera policy"):
+        Agent.parse("fbe+spin")
+
+
+def test_planner_needs_its_mapper(house):
+    with pytest.raises(ValueError, match="anticipated"):
+        _planner_env(house, "occant", "depth")
+
+
+@pytest.mark.parametrize(
+    "arguments, words",
+    [
+        (["--agents", "astar+fixed"], "navigation policy"),
+        (["--num-goals", "4"], "--num-goals"),
+        (["--family", "transfer", "--split", "train"], "no shipped episode set"),
+    ],
+)
+def test_cli_bad_input_exits_2_with_one_line(arguments, words, capsys):
+    assert evaluate.main(arguments + ["--no-progress"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert words in error and "\n" not in error and "Traceback" not in error
+
+
+def test_cli_rejects_an_episode_set_for_another_n(tmp_path, capsys):
+    path = evaluate.episode_set_for("transfer", "test", 2).save(tmp_path / "two.npz")
+    assert evaluate.main(["--family", "transfer", "--episodes", str(path), "--num-goals", "3", "--no-progress"]) == 2
+    assert "N=2" in capsys.readouterr().err
+
+
+def test_cli_scores_an_agent_and_writes_tables(tmp_path, capsys):
+    out = tmp_path / "table"
+    code = evaluate.main(["--agents", "oracle+fixed", "--family", "transfer", "--num-goals", "1", "--num-episodes",
+                          "4", "--seeds", "0", "--steps", "120", "--out", str(out), "--no-progress"])
+    assert code == 0
+    assert "oracle+fixed" in out.with_suffix(".md").read_text()
+    assert out.with_suffix(".json").exists()
