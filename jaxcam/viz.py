@@ -108,7 +108,7 @@ def trajectory_figure(episode: dict, path=None, arrow_every: int = 8):
             axis.arrow(x, y, 0.35 * math.cos(angle), 0.35 * math.sin(angle), color=color, width=0.02,
                        head_width=0.1, length_includes_head=True)
     axis.set_title(f"{episode['agent']}: {episode['goals_found']}/{len(episode['goals'])} goals in "
-                   f"{episode['length']} steps (black body, orange camera)")
+                   f"{episode['length']} steps\narrows: body (black), camera (orange)", fontsize=10)
     axis.set_xlabel("x (m)")
     axis.set_ylabel("y (m)")
     axis.legend(loc="lower right", fontsize=8)
