@@ -111,11 +111,6 @@ class Transition:
     all_goals_seen: jax.Array  # of the episode that ended
 
 
-def _cell(position, cell_size, shape):
-    cell = jnp.floor(jnp.asarray(position)[::-1] / cell_size).astype(jnp.int32)
-    return jnp.clip(cell, 0, jnp.array(shape, jnp.int32) - 1)
-
-
 class MultiON:
     """MultiON with an active camera. ``reset(key, params)``, ``step(key, state, action, params)``."""
 
@@ -326,7 +321,7 @@ class MultiON:
 
     def _goal_distance(self, params: EnvParams, episode_index, goal_index, position):
         fields = params.episodes.goal_fields
-        cell = _cell(position, self.config.core.world.cell_size, fields.shape[-2:])
+        cell = kinematics.position_cell(position, self.config.core.world.cell_size, fields.shape[-2:])
         return fields[episode_index, goal_index, cell[0], cell[1]]
 
     def _blank_state(self, params: EnvParams, episode_index, mapper_key) -> EnvState:

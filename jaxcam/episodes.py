@@ -239,7 +239,7 @@ def sample_episodes(
     attempts = 0
     next_scene = 0
     failures = np.zeros(num_scenes, np.int64)
-    bar = _progress(num_episodes, progress, "sampling episodes")
+    bar = progress_bar(num_episodes, progress, "sampling episodes")
     while count < num_episodes:
         attempts += 1
         if attempts > 50 + 20 * (num_episodes // chunk_size + 1):
@@ -289,7 +289,7 @@ def goal_fields(episode_set: EpisodeSet, navigable_bank, chunk_size: int = 64,
     """Recompute the ground-truth goal distance fields of a saved set: float32[E, N, H, W]."""
     navigable_bank = jnp.asarray(navigable_bank, bool)
     parts = []
-    bar = _progress(episode_set.num_episodes, progress, "goal distance fields")
+    bar = progress_bar(episode_set.num_episodes, progress, "goal distance fields")
     for first in range(0, episode_set.num_episodes, chunk_size):
         last = min(first + chunk_size, episode_set.num_episodes)
         index = np.arange(first, last)
@@ -334,12 +334,15 @@ class _NoProgress:
         pass
 
 
-def _progress(total: int, enabled: bool, description: str):
+def progress_bar(total: int, enabled: bool, description: str, unit: str = "ep"):
+    """A tqdm bar on stderr, or an object with the same two methods that shows nothing."""
     if not enabled:
         return _NoProgress()
+    import sys
+
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=description, unit="ep")
+    return tqdm(total=total, desc=description, unit=unit, file=sys.stderr)
 
 
 def subset(episode_set: EpisodeSet, count: int) -> EpisodeSet:

@@ -114,7 +114,7 @@ def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEF
     batch_size = min(batch_size, len(jobs))
     records, curves = [], []
     start = time.perf_counter()
-    bar = _bar(len(jobs), progress, agent.name)
+    bar = episode_module.progress_bar(len(jobs), progress, agent.name, unit="episode")
     for first in range(0, len(jobs), batch_size):
         chunk = jobs[first: first + batch_size]
         padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
@@ -164,22 +164,6 @@ def write_results(summaries, out: Path, command: str) -> None:
               f"device {jax.devices()[0].device_kind}.\n\nCommand: `{command}`\n\n")
     out.with_suffix(".md").write_text(header + markdown_table(summaries) + "\n")
     out.with_suffix(".json").write_text(json.dumps({"command": command, "results": summaries}, indent=1))
-
-
-class _NoBar:
-    def update(self, count):
-        pass
-
-    def close(self):
-        pass
-
-
-def _bar(total, enabled, description):
-    if not enabled:
-        return _NoBar()
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=description, unit="episode", file=sys.stderr)
 
 
 def parse_arguments(argv=None):

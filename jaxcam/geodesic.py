@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxcam.grid import inflate_obstacles, inflation_offsets
-from jaxcam.kinematics import is_clear_segment
+from jaxcam.kinematics import FORWARD, TURN_LEFT, TURN_RIGHT, is_clear_segment
 
 SQRT2 = math.sqrt(2.0)
 INF = float("inf")
@@ -547,10 +547,6 @@ def built_map_free(global_map, agent_radius: float, cell_size: float) -> jax.Arr
     return ~inflate_obstacles(global_map == 2, float(agent_radius), float(cell_size))
 
 
-# Navigation actions (the values of jaxcam.kinematics FORWARD, TURN_LEFT, TURN_RIGHT).
-FORWARD = 0
-TURN_LEFT = 1
-TURN_RIGHT = 2
 
 # The 8 neighbours, orthogonal ones first so that ties prefer a straight step.
 _NEIGHBOURS = _ORTHOGONALS + _DIAGONALS

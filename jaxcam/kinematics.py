@@ -60,6 +60,12 @@ class Pose:
         )
 
 
+def position_cell(position, cell_size: float, shape) -> jax.Array:
+    """int32[2] (row, col) of the cell holding ``position`` (x, y metres), clipped to the grid."""
+    cell = jnp.floor(jnp.asarray(position, jnp.float32)[::-1] / cell_size).astype(jnp.int32)
+    return jnp.clip(cell, 0, jnp.array(shape, jnp.int32) - 1)
+
+
 def relative_camera_heading(pose: Pose, world_config: WorldConfig) -> jax.Array:
     """int32[]: camera heading relative to the body, in [0, heading_count) (the motor's angle)."""
     return jnp.mod(pose.camera_heading - pose.body_heading, world_config.heading_count)

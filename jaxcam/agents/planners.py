@@ -29,6 +29,7 @@ from flax import struct
 from jaxcam import geodesic
 from jaxcam.config import AgentConfig
 from jaxcam.episodes import EpisodeBank
+from jaxcam.kinematics import position_cell
 
 NAVIGATION_POLICIES = ("oracle", "fbe", "occant")
 MAPPER_OF = {"oracle": "depth", "fbe": "depth", "occant": "anticipated"}
@@ -92,11 +93,6 @@ def frontier_cells(global_map, free, agent_cell, min_distance_cells: float, visi
     return (global_map == 1) & beside & free & far
 
 
-def _agent_cell(position, cell_size, shape):
-    cell = jnp.floor(position[::-1] / cell_size).astype(jnp.int32)
-    return jnp.clip(cell, 0, jnp.array(shape, jnp.int32) - 1)
-
-
 def plan(
     navigation: str,
     planner_state: PlannerState,
@@ -133,7 +129,7 @@ def plan(
     global_map = jnp.where(bumped, jnp.uint8(2), global_map)
     known_obstacles = global_map == 2
     free = geodesic.built_map_free(global_map, world.agent_radius, world.cell_size)
-    agent_cell = _agent_cell(pose.position, world.cell_size, shape)
+    agent_cell = position_cell(pose.position, world.cell_size, shape)
     visited = jnp.where(episode_start, False, planner_state.visited)
     visited = visited | near_position(shape, pose.position, agent_config.visited_radius, world.cell_size)
     frontiers = frontier_cells(global_map, free, agent_cell, agent_config.frontier_min_distance_cells, visited)
