@@ -18,6 +18,7 @@ one the heuristic module uses, and each variant of both.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 
 import jax
@@ -117,8 +118,11 @@ def bench_kernels(writer, grid, num_envs, config: CoreConfig):
             occupancy, global_map, pose, depths, keys)
     run("egocentric_crop", "125 -> 50",
         lambda m, p: mapping.network_crop(m, p.position, p.camera_heading, config), global_map, pose)
-    run("heuristic_direction", "default",
+    run("heuristic_direction", "exact (stride 1)",
         lambda m, p: heuristic.heuristic_direction(m, p, 0, config), global_map, pose)
+    coarse = config.replace(heuristic=dataclasses.replace(config.heuristic, distance_stride=2))
+    run("heuristic_direction", "coarse (stride 2)",
+        lambda m, p: heuristic.heuristic_direction(m, p, 0, coarse), global_map, pose)
     radius = int(np.ceil(config.heuristic.gamma / config.world.cell_size))
     free = jax.jit(jax.vmap(lambda m: geodesic.built_map_free(m, config.world.agent_radius,
                                                               config.world.cell_size)))(global_map)
@@ -146,6 +150,8 @@ def main(argv=None):
     parser.add_argument("--steps", type=int, default=16, help="steps per timed rollout of the core step")
     parser.add_argument("--skip-kernels", action="store_true", help="time only the core step")
     parser.add_argument("--mappers", nargs="+", default=["depth"], help="mappers for the core step")
+    parser.add_argument("--strides", type=int, nargs="+", default=[1, 2],
+                        help="heuristic distance strides for the core step (1 = exact; default 1 2)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("core", COLUMNS)
     writer.header()
@@ -153,9 +159,12 @@ def main(argv=None):
     if not arguments.skip_kernels:
         bench_kernels(writer, arguments.grid, arguments.kernel_batch, config)
     for mapper in arguments.mappers:
-        mapper_config = config.replace(map=MapConfig(mapper=mapper))
-        for num_envs in arguments.batches:
-            bench_core_step(writer, arguments.grid, num_envs, arguments.steps, mapper_config, f"mapper={mapper}")
+        for stride in arguments.strides:
+            step_config = config.replace(map=MapConfig(mapper=mapper),
+                                         heuristic=dataclasses.replace(config.heuristic, distance_stride=stride))
+            for num_envs in arguments.batches:
+                bench_core_step(writer, arguments.grid, num_envs, arguments.steps, step_config,
+                                f"mapper={mapper} stride={stride}")
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -146,6 +146,8 @@ class HeuristicConfig:
     gamma_factor: float = 1.2  # gamma = gamma_factor * r = 2.88 m
     direction_bins: int = 36  # theta* relative to the camera, discretised (ref)
     fallback_shift_degrees: float = 30.0  # body direction shifted by the upcoming turn (ref)
+    distance_stride: int = 1  # >1: its geodesic runs on cells this many times coarser, blocked where any
+    # fine cell is (conservative, approximate, ~stride^3 cheaper); 1 = exact at map resolution (ours)
 
     @property
     def gamma(self) -> float:
@@ -156,6 +158,7 @@ class HeuristicConfig:
         _require(self.radius > 0, f"radius must be > 0 metres, got {self.radius}")
         _require(self.gamma_factor > 1.0, f"gamma_factor must be > 1 (gamma > r), got {self.gamma_factor}")
         _require(self.direction_bins >= 1, f"direction_bins must be >= 1, got {self.direction_bins}")
+        _require(self.distance_stride >= 1, f"distance_stride must be >= 1, got {self.distance_stride}")
 
 
 @dataclass(frozen=True)

@@ -124,8 +124,32 @@ def _distance_window(global_map, agent_cell, config: CoreConfig):
     local_agent = agent_cell - origin
     is_agent = (jnp.arange(size)[:, None] == local_agent[0]) & (jnp.arange(size)[None, :] == local_agent[1])
     free = geodesic.built_map_free(block, world.agent_radius, world.cell_size) | is_agent
-    window, local_origin = geodesic.bounded_distance_field(free, local_agent, radius, world.cell_size)
-    return window, local_origin + origin
+    stride = config.heuristic.distance_stride
+    if stride == 1:
+        window, local_origin = geodesic.bounded_distance_field(free, local_agent, radius, world.cell_size)
+        return window, local_origin + origin
+    return _coarse_distance_window(free, local_agent, radius, stride, world.cell_size), origin
+
+
+def _coarse_distance_window(free, local_agent, radius: int, stride: int, cell_size: float):
+    """The faster, approximate variant (``distance_stride`` > 1): the bounded wavefront on
+    blocks of stride x stride cells, a block free only where all its cells are (so no wall
+    opens), the agent's block free. Returns the distances broadcast back to the fine block
+    (float32[size, size] metres, +inf beyond R), in the frame of ``free``."""
+    size = free.shape[0]
+    coarse_size = -(-size // stride)
+    padded = jnp.pad(free, ((0, coarse_size * stride - size),) * 2, constant_values=False)
+    coarse = padded.reshape(coarse_size, stride, coarse_size, stride).all(axis=(1, 3))
+    agent_block = local_agent // stride
+    indices = jnp.arange(coarse_size)
+    is_agent = (indices[:, None] == agent_block[0]) & (indices[None, :] == agent_block[1])
+    coarse_radius = -(-radius // stride)
+    window, window_origin = geodesic.bounded_distance_field(coarse | is_agent, agent_block, coarse_radius,
+                                                            cell_size * stride)
+    cells = jnp.stack(jnp.meshgrid(jnp.arange(coarse_size), jnp.arange(coarse_size), indexing="ij"), axis=-1)
+    coarse_distances = geodesic.lookup_window(window, window_origin, cells)
+    fine = jnp.repeat(jnp.repeat(coarse_distances, stride, axis=0), stride, axis=1)[:size, :size]
+    return jnp.where(fine <= radius * cell_size + 1e-6, fine, jnp.inf)
 
 
 def heuristic_direction(global_map, pose, upcoming_navigation_action, config: CoreConfig) -> HeuristicResult:

@@ -225,3 +225,37 @@ def test_traces_once_and_vmap_matches_loop():
         one = single(maps[index], jax.tree.map(lambda x, i=index: x[i], poses), actions[index])
         for got, expected in zip(jax.tree.leaves(one), jax.tree.leaves(batched), strict=True):
             np.testing.assert_array_equal(np.asarray(got), np.asarray(expected[index]))
+
+
+def test_coarse_distance_stride_is_a_close_conservative_variant():
+    """distance_stride > 1 (the faster variant) keeps the open-room answer and never opens a
+    wall: its distances are the exact ones up to its block size, or +inf."""
+    import dataclasses
+
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxcam import heuristic as heuristic_module
+    from jaxcam import kinematics
+    from jaxcam.config import CoreConfig
+
+    exact_config = CoreConfig()
+    room = np.zeros((120, 120), np.uint8)
+    room[:2], room[-2:], room[:, :2], room[:, -2:] = 2, 2, 2, 2
+    walled = room.copy()
+    walled[60, :] = 2  # a wall with no door: nothing beyond it is reachable
+    pose = kinematics.Pose.create(jnp.array([4.8, 3.9]), 0)
+    for stride in (2, 3):
+        coarse_config = exact_config.replace(
+            heuristic=dataclasses.replace(exact_config.heuristic, distance_stride=stride))
+        for grid in (room, walled):
+            exact = heuristic_module.heuristic_direction(jnp.asarray(grid), pose, 0, exact_config)
+            coarse = heuristic_module.heuristic_direction(jnp.asarray(grid), pose, 0, coarse_config)
+            exact_d = np.asarray(exact.point_distances)
+            coarse_d = np.asarray(coarse.point_distances)
+            assert np.all(np.isinf(coarse_d[np.isinf(exact_d)])), "a coarse path where none exists"
+            both = np.isfinite(exact_d) & np.isfinite(coarse_d)
+            assert np.all(np.abs(coarse_d[both] - exact_d[both]) <= 2 * stride * exact_config.world.cell_size)
+        open_exact = heuristic_module.heuristic_direction(jnp.asarray(room * 0), pose, 0, exact_config)
+        open_coarse = heuristic_module.heuristic_direction(jnp.asarray(room * 0), pose, 0, coarse_config)
+        np.testing.assert_array_equal(np.asarray(open_exact.explorable), np.asarray(open_coarse.explorable))
