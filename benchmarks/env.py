@@ -37,14 +37,14 @@ def build(family: str, num_scenes: int, num_episodes: int):
 
 
 def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, numpy_rate=None):
-    init_camera, act = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
+    camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     observation, state = jax.jit(jax.vmap(wrapped.reset, in_axes=(0, None)))(keys, params)
-    camera_state = jax.vmap(lambda _: init_camera())(keys)
+    camera_state = jax.vmap(lambda _: camera.init())(keys)
 
     def one_env(params, observation, state, camera_state, key):
         camera_key, env_key = jax.random.split(key)
-        action, camera_state = act(observation, camera_state, camera_key)
+        action, camera_state = camera.act(camera.params, observation, camera_state, camera_key)
         observation, state, reward, terminated, truncated, info = wrapped.step(env_key, state, action, params)
         return observation, state, camera_state, reward + info["spl"]
 

@@ -5,6 +5,9 @@ Command (GPU recommended; on 2 CPU cores use --num-episodes 50 --seeds 0)::
     python -m experiments.planner_table --family houseexpo --out experiments/results/table3_houseexpo
     python -m experiments.planner_table --family transfer --out experiments/results/table3_transfer
 
+``--resume`` keeps the agents already in OUT.json (same episode set and seeds) and runs the rest,
+so the table can be made over several device sessions.
+
 Scores ``oracle+fixed`` and ``occant``/``fbe`` with the fixed, random, swing and heuristic
 cameras on the shipped 3-ON test set over 5 seeds, writing OUT.md / OUT.json after every
 agent (so a cut-off run keeps what it finished) and OUT.png with the exploration curves.
@@ -36,6 +39,8 @@ def main(argv=None) -> None:
     parser.add_argument("--num-episodes", type=int, default=None)
     parser.add_argument("--batch-size", type=int, default=5000)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the agents OUT.json already holds for the same episode set and seeds; run the rest")
     arguments = parser.parse_args(argv)
     command = "python -m experiments.planner_table " + " ".join(sys.argv[1:] if argv is None else argv)
     episode_set = episode_set_for(arguments.family, arguments.split, arguments.num_goals)
@@ -43,11 +48,20 @@ def main(argv=None) -> None:
         episode_set = episode_module.subset(episode_set, arguments.num_episodes)
     out = Path(arguments.out)
     summaries = []
+    if arguments.resume and out.with_suffix(".json").exists():
+        earlier = json.loads(out.with_suffix(".json").read_text())["results"]
+        summaries = [s for s in earlier if s["agent"] in arguments.agents and s["episode_set"] ==
+                     episode_set.fingerprint() and s["seeds"] == list(arguments.seeds)]
+        print(f"kept {len(summaries)} agents of {out.with_suffix('.json')}", flush=True)
+    done = {s["agent"] for s in summaries}
     for name in arguments.agents:
+        if name in done:
+            continue
         summary = evaluate_agent(Agent.parse(name), arguments.family, arguments.split, episode_set,
                                  tuple(arguments.seeds), batch_size=arguments.batch_size, progress=False)
         summaries.append(summary)
         print(json.dumps({k: v for k, v in summary.items() if k != "curves"}), flush=True)
+        summaries.sort(key=lambda s: arguments.agents.index(s["agent"]))
         write_results(summaries, out, command)
         curves_figure(summaries, out.with_suffix(".png"))
 

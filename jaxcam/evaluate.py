@@ -25,7 +25,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxcam import episodes as episode_module
-from jaxcam.agents import MAPPER_OF, Agent, CameraInput, PlannerCameraEnv, camera_action, initial_camera_state
+from jaxcam.agents import (
+    MAPPER_OF,
+    Agent,
+    CameraInput,
+    CameraPolicy,
+    PlannerCameraEnv,
+    camera_action,
+    initial_camera_state,
+)
 from jaxcam.config import AgentConfig
 from jaxcam.registry import FAMILIES, make
 
@@ -50,10 +58,10 @@ def build(agent: Agent, family: str, split: str, episode_set, agent_config: Agen
     return PlannerCameraEnv(env, agent.navigation, agent_config), params
 
 
-def rule_camera(name: str, agent_config: AgentConfig, heading_step_degrees: float):
-    """A rule-based camera as ``(init, act)``: ``act(observation, camera_state, key)``."""
+def rule_camera(name: str, agent_config: AgentConfig, heading_step_degrees: float) -> CameraPolicy:
+    """A rule-based camera (SPEC 8) as a ``CameraPolicy``."""
 
-    def act(observation, state, key):
+    def act(_params, observation, state, key):
         camera_input = CameraInput(
             relative_heading=observation["camera_relative_heading"],
             upcoming_navigation_action=observation["upcoming_navigation_action"],
@@ -62,19 +70,19 @@ def rule_camera(name: str, agent_config: AgentConfig, heading_step_degrees: floa
         )
         return camera_action(name, camera_input, state, heading_step_degrees, agent_config)
 
-    return initial_camera_state, act
+    return CameraPolicy(initial_camera_state, act)
 
 
-def make_sweep(wrapped: PlannerCameraEnv, camera, num_steps: int):
-    """A jitted function (params, episode_index int32[B], keys [B]) -> (final metrics, curves).
+def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
+    """A jitted function (params, episode_index int32[B], keys [B], camera_params) -> (final metrics, curves).
 
-    ``camera`` is ``(init, act)`` (rule-based or a learned policy). Each env plays one episode
+    ``camera`` is a ``CameraPolicy`` (rule-based or learned). Each env plays one episode
     for ``num_steps`` steps; metrics are taken on the step its episode ended, and the curves
     hold each env's values frozen after that step.
     """
-    init_camera, act = camera
+    init_camera, act = camera.init, camera.act
 
-    def one_episode(params, episode_index, key):
+    def one_episode(params, episode_index, key, camera_params):
         reset_key, run_key = jax.random.split(key)
         observation, state = wrapped.reset_to_episode(reset_key, params, episode_index)
         zero = jnp.zeros((), jnp.float32)
@@ -85,7 +93,7 @@ def make_sweep(wrapped: PlannerCameraEnv, camera, num_steps: int):
         def body(carry, step_key):
             observation, state, camera_state, done, record, area, all_seen = carry
             camera_key, env_key = jax.random.split(step_key)
-            action, camera_state = act(observation, camera_state, camera_key)
+            action, camera_state = act(camera_params, observation, camera_state, camera_key)
             observation, state, _, terminated, truncated, info = wrapped.step(env_key, state, action, params)
             ends_now = (terminated | truncated) & ~done
             record = {name: jnp.where(ends_now, info[name].astype(value.dtype), value)
@@ -98,44 +106,64 @@ def make_sweep(wrapped: PlannerCameraEnv, camera, num_steps: int):
         carry, (area_curve, seen_curve) = jax.lax.scan(body, carry, jax.random.split(run_key, num_steps))
         return carry[4], {"explored_area": area_curve, "all_goals_seen": seen_curve}
 
-    return jax.jit(jax.vmap(one_episode, in_axes=(None, 0, 0)))
+    return jax.jit(jax.vmap(one_episode, in_axes=(None, 0, 0, None)))
 
 
-def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS, num_steps: int = 500,
-                   batch_size: int = 1024, agent_config: AgentConfig = AgentConfig(), camera=None,
-                   progress: bool = True) -> dict:
-    """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict."""
-    wrapped, params = build(agent, family, split, episode_set, agent_config)
-    world = wrapped.config.core.world
-    camera = camera or rule_camera(agent.camera, agent_config, world.heading_step_degrees)
-    sweep = make_sweep(wrapped, camera, num_steps)
+class Evaluator:
+    """One agent on one episode set, compiled once: ``evaluator(seeds, camera_params)`` -> summary.
+
+    Training calls it again and again with new camera weights; they are traced, so nothing
+    recompiles.
+    """
+
+    def __init__(self, agent: Agent, family: str, split: str, episode_set, num_steps: int = 500,
+                 batch_size: int = 1024, agent_config: AgentConfig = AgentConfig(), camera: CameraPolicy | None = None,
+                 progress: bool = True, name: str | None = None):
+        self.agent, self.family, self.split, self.episode_set = agent, family, split, episode_set
+        self.num_steps, self.progress, self.name = num_steps, progress, name or agent.name
+        self.wrapped, self.params = build(agent, family, split, episode_set, agent_config)
+        world = self.wrapped.config.core.world
+        self.camera = camera or rule_camera(agent.camera, agent_config, world.heading_step_degrees)
+        self.sweep = make_sweep(self.wrapped, self.camera, num_steps)
+        self.batch_size = batch_size
+
+    def __call__(self, seeds=DEFAULT_SEEDS, camera_params=None) -> dict:
+        camera_params = self.camera.params if camera_params is None else camera_params
+        episode_set, num_steps = self.episode_set, self.num_steps
+        num_episodes = episode_set.num_episodes
+        jobs = [(seed, index) for seed in seeds for index in range(num_episodes)]
+        batch_size = min(self.batch_size, len(jobs))
+        records, curves = [], []
+        start = time.perf_counter()
+        bar = episode_module.progress_bar(len(jobs), self.progress, self.name, unit="episode")
+        for first in range(0, len(jobs), batch_size):
+            chunk = jobs[first: first + batch_size]
+            padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
+            episode_index = jnp.asarray([index for _, index in padded], jnp.int32)
+            keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed), index) for seed, index in padded])
+            record, curve = self.sweep(self.params, episode_index, keys, camera_params)
+            records.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], record))
+            curves.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], curve))
+            bar.update(len(chunk))
+        bar.close()
+        seconds = time.perf_counter() - start
+        return summarise(self.name, self.family, self.split, episode_set, list(seeds), num_steps, records, curves,
+                         seconds)
+
+
+def summarise(name, family, split, episode_set, seeds, num_steps, records, curves, seconds) -> dict:
+    """Mean and std over seeds of every metric, and the mean curves (SPEC 10)."""
     num_episodes = episode_set.num_episodes
-    jobs = [(seed, index) for seed in seeds for index in range(num_episodes)]
-    batch_size = min(batch_size, len(jobs))
-    records, curves = [], []
-    start = time.perf_counter()
-    bar = episode_module.progress_bar(len(jobs), progress, agent.name, unit="episode")
-    for first in range(0, len(jobs), batch_size):
-        chunk = jobs[first: first + batch_size]
-        padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
-        episode_index = jnp.asarray([index for _, index in padded], jnp.int32)
-        keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed), index) for seed, index in padded])
-        record, curve = sweep(params, episode_index, keys)
-        records.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], record))
-        curves.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], curve))
-        bar.update(len(chunk))
-    bar.close()
-    seconds = time.perf_counter() - start
-    record = {name: np.concatenate([r[name] for r in records]).reshape(len(seeds), num_episodes) for name in records[0]}
-    curve = {name: np.concatenate([c[name] for c in curves]).reshape(len(seeds), num_episodes, num_steps)
-             for name in curves[0]}
-    summary = {"agent": agent.name, "family": family, "split": split, "num_goals": episode_set.num_goals,
-               "num_episodes": num_episodes, "seeds": list(seeds), "num_steps": num_steps,
+    record = {key: np.concatenate([r[key] for r in records]).reshape(len(seeds), num_episodes) for key in records[0]}
+    curve = {key: np.concatenate([c[key] for c in curves]).reshape(len(seeds), num_episodes, num_steps)
+             for key in curves[0]}
+    summary = {"agent": name, "family": family, "split": split, "num_goals": episode_set.num_goals,
+               "num_episodes": num_episodes, "seeds": seeds, "num_steps": num_steps,
                "episode_set": episode_set.fingerprint(), "seconds": seconds}
-    for name in METRICS:
-        per_seed = record[name].mean(axis=1) * 100.0
-        summary[name] = float(per_seed.mean())
-        summary[f"{name}_std"] = float(per_seed.std())
+    for metric in METRICS:
+        per_seed = record[metric].mean(axis=1) * 100.0
+        summary[metric] = float(per_seed.mean())
+        summary[f"{metric}_std"] = float(per_seed.std())
     # Success within a budget of b steps = success by step b (episodes end on success).
     steps = np.arange(1, num_steps + 1)
     finished_by = (record["success"][..., None] > 0) & (record["episode_length"][..., None] <= steps)
@@ -145,6 +173,19 @@ def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEF
         "success_by_step": (finished_by.mean(axis=(0, 1)) * 100.0).tolist(),
     }
     return summary
+
+
+def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS, num_steps: int = 500,
+                   batch_size: int = 1024, agent_config: AgentConfig = AgentConfig(),
+                   camera: CameraPolicy | None = None, progress: bool = True, name: str | None = None) -> dict:
+    """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict."""
+    return Evaluator(agent, family, split, episode_set, num_steps, batch_size, agent_config, camera, progress,
+                     name)(seeds)
+
+
+def one_line(summary: dict) -> str:
+    return (f"SPL {summary['spl']:.1f} PPL {summary['ppl']:.1f} success {summary['success']:.1f} "
+            f"progress {summary['progress']:.1f} motor {summary['motor_use']:.1f}% ({summary['seconds']:.1f} s)")
 
 
 def markdown_table(summaries) -> str:
@@ -173,7 +214,12 @@ def parse_arguments(argv=None):
     )
     parser.add_argument("--agents", nargs="+", default=["occant+fixed", "occant+heuristic"],
                         help="agents as NAVIGATION+CAMERA; navigation: oracle, fbe, occant; camera: fixed, "
-                             "random, swing, heuristic (default: occant+fixed occant+heuristic)")
+                             "random, swing, heuristic, or expo (learned; needs --checkpoint) "
+                             "(default: occant+fixed occant+heuristic)")
+    parser.add_argument("--checkpoint", default=None,
+                        help="run directory of `python -m jaxcam.train` whose camera the expo agents use")
+    parser.add_argument("--greedy", action="store_true",
+                        help="the learned camera takes its most likely action instead of sampling")
     parser.add_argument("--family", default="houseexpo", choices=FAMILIES, help="scene family (default houseexpo)")
     parser.add_argument("--split", default="test", help="split of the family (default test)")
     parser.add_argument("--num-goals", type=int, default=3, help="N of N-ON: 1, 2 or 3 (default 3)")
@@ -204,14 +250,25 @@ def main(argv=None) -> int:
             episode_set = episode_set_for(arguments.family, arguments.split, arguments.num_goals)
         if arguments.num_episodes is not None:
             episode_set = episode_module.subset(episode_set, arguments.num_episodes)
+        camera, name = None, None
+        if any(agent.learned for agent in agents):
+            if arguments.checkpoint is None:
+                raise ValueError("the expo camera is learned: pass --checkpoint RUN_DIR (made by python -m "
+                                 "jaxcam.train)")
+            from jaxcam.agents.learned import load_camera_policy
+
+            camera, _ = load_camera_policy(arguments.checkpoint, greedy=arguments.greedy)
         summaries = []
         for agent in agents:
+            if agent.learned:
+                name = f"{agent.name} ({Path(arguments.checkpoint).name})"
             summary = evaluate_agent(agent, arguments.family, arguments.split, episode_set, tuple(arguments.seeds),
-                                     arguments.steps, arguments.batch_size, progress=not arguments.no_progress)
+                                     arguments.steps, arguments.batch_size, progress=not arguments.no_progress,
+                                     camera=camera if agent.learned else None, name=name if agent.learned else None)
+            if agent.learned:
+                summary["checkpoint"] = arguments.checkpoint
             summaries.append(summary)
-            print(f"{agent.name}: SPL {summary['spl']:.1f} PPL {summary['ppl']:.1f} success {summary['success']:.1f} "
-                  f"progress {summary['progress']:.1f} motor {summary['motor_use']:.1f}% ({summary['seconds']:.1f} s)",
-                  flush=True)
+            print(f"{summary['agent']}: {one_line(summary)}", flush=True)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -28,14 +28,14 @@ def record_episode(agent: Agent, family: str, split: str, episode_set, episode_i
     env, params = make(family=family, split=split, num_goals=episode_set.num_goals, episode_set=episode_set,
                        mapper=MAPPER_OF[agent.navigation], auto_reset=False, reward="camera", observe_rgbd=images)
     wrapped = PlannerCameraEnv(env, agent.navigation)
-    init_camera, act = rule_camera(agent.camera, wrapped.agent_config, env.config.core.world.heading_step_degrees)
+    camera = rule_camera(agent.camera, wrapped.agent_config, env.config.core.world.heading_step_degrees)
     key = jax.random.fold_in(jax.random.PRNGKey(seed), episode_index)
     observation, state = wrapped.reset_to_episode(key, params, episode_index)
 
     def body(carry, step_key):
         observation, state, camera_state, done = carry
         camera_key, env_key = jax.random.split(step_key)
-        action, camera_state = act(observation, camera_state, camera_key)
+        action, camera_state = camera.act(camera.params, observation, camera_state, camera_key)
         observation, state, _, terminated, truncated, info = wrapped.step(env_key, state, action, params)
         frame = {"position": state.env.pose.position, "body_heading": state.env.pose.body_heading,
                  "camera_heading": state.env.pose.camera_heading, "done": done | terminated | truncated,
@@ -47,7 +47,7 @@ def record_episode(agent: Agent, family: str, split: str, episode_set, episode_i
     run = jax.jit(lambda carry, keys: jax.lax.scan(body, carry, keys))
     first = {"position": state.env.pose.position, "body_heading": state.env.pose.body_heading,
              "camera_heading": state.env.pose.camera_heading}
-    (_, final, _, _), frames = run((observation, state, init_camera(), jnp.bool_(False)),
+    (_, final, _, _), frames = run((observation, state, camera.init(), jnp.bool_(False)),
                                    jax.random.split(key, num_steps))
     frames = jax.tree_util.tree_map(np.asarray, frames)
     done = frames["done"]
@@ -177,6 +177,59 @@ def curves_figure(summaries, path=None):
     first = summaries[0]
     figure.suptitle(f"{first['family']}/{first['split']}, {first['num_goals']}-ON, {first['num_episodes']} "
                     f"episodes x {len(first['seeds'])} seeds")
+    figure.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(path, dpi=110)
+        plt.close(figure)
+    return figure
+
+
+def _read_metrics(run_dir: Path) -> tuple[list[dict], list[dict]]:
+    import json
+
+    updates, evaluations = [], []
+    for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines():
+        record = json.loads(line)
+        (evaluations if "eval" in record else updates).append(record)
+    return updates, evaluations
+
+
+def learning_curves_figure(run_dirs, path=None, labels=None, smoothing: int = 5):
+    """Training curves of ``python -m jaxcam.train`` runs (their ``metrics.jsonl``): camera
+    return per episode, success and SPL of the episodes that ended, camera-motor use, and the
+    periodic val evaluations as dots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = (("episode_return", "camera return per episode"), ("success", "success (%)"), ("spl", "SPL (%)"),
+              ("motor_use", "camera-motor use (%)"))
+    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.8))
+    for index, run_dir in enumerate(run_dirs):
+        updates, evaluations = _read_metrics(run_dir)
+        label = labels[index] if labels else Path(run_dir).name
+        frames = np.asarray([r["frames"] for r in updates], np.float64) / 1e6
+        for axis, (name, title) in zip(axes, panels, strict=True):
+            scale = 1.0 if name == "episode_return" else 100.0
+            values = np.asarray([r.get(name, np.nan) for r in updates], np.float64) * scale
+            # Rollouts where no episode ended report 0; leave them out of the curve.
+            ended = np.asarray([r.get("episodes_done", 1) > 0 for r in updates])
+            x, y = frames[ended], values[ended]
+            if len(y) >= smoothing:
+                y = np.convolve(y, np.ones(smoothing) / smoothing, mode="valid")
+                x = x[smoothing - 1:]
+            line, = axis.plot(x, y, label=label)
+            if evaluations and name != "episode_return":
+                scores = [e["eval"][name] for e in evaluations]  # evaluation summaries are in % already
+                axis.plot([e["frames"] / 1e6 for e in evaluations], scores, "o", color=line.get_color(), markersize=4)
+            axis.set_title(title)
+    for axis in axes:
+        axis.set_xlabel("frames (M)")
+        axis.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    figure.suptitle("training curves (lines: episodes ending in training rollouts; dots: val evaluations)")
     figure.tight_layout()
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)

@@ -54,7 +54,7 @@ def _sweep(house, agent_name, seed=0, steps=300):
     sweep = evaluate.make_sweep(wrapped, camera, steps)
     count = house[2].num_episodes
     keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed), i) for i in range(count)])
-    record, curves = sweep(params, jnp.arange(count, dtype=jnp.int32), keys)
+    record, curves = sweep(params, jnp.arange(count, dtype=jnp.int32), keys, camera.params)
     return jax.tree_util.tree_map(np.asarray, record), jax.tree_util.tree_map(np.asarray, curves)
 
 

@@ -2,16 +2,27 @@
 
 An agent is named ``"<navigation>+<camera>"``, e.g. ``occant+heuristic``: the planners
 (``oracle``, ``fbe``, ``occant``) run inside ``PlannerCameraEnv`` and the rule-based cameras
-(``fixed``, ``random``, ``swing``, ``heuristic``) act on its observation.
+(``fixed``, ``random``, ``swing``, ``heuristic``) act on its observation. The learned camera
+``expo`` (``jaxcam.agents.networks``) is trained by ``python -m jaxcam.train`` and loaded
+from a run directory (``jaxcam.agents.learned``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from jaxcam.agents.cameras import CAMERA_POLICIES, CameraInput, CameraState, camera_action, initial_camera_state
+from jaxcam.agents.cameras import (
+    CAMERA_POLICIES,
+    CameraInput,
+    CameraPolicy,
+    CameraState,
+    camera_action,
+    initial_camera_state,
+)
 from jaxcam.agents.planners import MAPPER_OF, NAVIGATION_POLICIES, PlannerState, plan
 from jaxcam.agents.wrapper import PlannerCameraEnv, PlannerEnvState
+
+LEARNED_CAMERAS = ("expo",)
 
 
 @dataclass(frozen=True)
@@ -31,18 +42,24 @@ class Agent:
         if navigation not in NAVIGATION_POLICIES:
             raise ValueError(f"unknown navigation policy {navigation!r} in agent {text!r}; use one of "
                              f"{', '.join(NAVIGATION_POLICIES)}")
-        if camera not in CAMERA_POLICIES:
+        if camera not in CAMERA_POLICIES + LEARNED_CAMERAS:
             raise ValueError(f"unknown camera policy {camera!r} in agent {text!r}; use one of "
-                             f"{', '.join(CAMERA_POLICIES)}")
+                             f"{', '.join(CAMERA_POLICIES + LEARNED_CAMERAS)}")
         return cls(navigation, camera)
+
+    @property
+    def learned(self) -> bool:
+        return self.camera in LEARNED_CAMERAS
 
 
 __all__ = [
     "CAMERA_POLICIES",
+    "LEARNED_CAMERAS",
     "MAPPER_OF",
     "NAVIGATION_POLICIES",
     "Agent",
     "CameraInput",
+    "CameraPolicy",
     "CameraState",
     "PlannerCameraEnv",
     "PlannerEnvState",

@@ -15,6 +15,8 @@ camera, and the step's key. Each is a pure function for one environment.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +26,16 @@ from jaxcam.config import AgentConfig
 from jaxcam.kinematics import KEEP, TURN_CAMERA_LEFT, TURN_CAMERA_RIGHT, TURN_LEFT, TURN_RIGHT
 
 CAMERA_POLICIES = ("fixed", "random", "swing", "heuristic")
+
+
+class CameraPolicy(NamedTuple):
+    """A camera policy for one env: ``init() -> state`` and
+    ``act(params, observation, state, key) -> (action, state)``; ``params`` is what ``act`` gets
+    (a learned network's weights, traced so new weights never recompile; ``()`` for the rules)."""
+
+    init: Callable[[], Any]
+    act: Callable[..., tuple[jax.Array, Any]]
+    params: Any = ()
 
 
 @struct.dataclass

@@ -1,0 +1,108 @@
+"""The learned EXPO camera policy network (SPEC 8; paper Suppl. C) and its ablation switches.
+
+``ExpoNetwork`` follows the actor-critic protocol of ``jaxcam.ppo``:
+``apply(params, hidden, observation, episode_start) -> (hidden, logits, value)`` on a batch,
+and ``initialize_hidden(batch_size)``. Inputs are the three the paper names, each behind a
+switch for the Table 2 ablations:
+
+- map: the egocentric crop (uint8 0 unknown / 1 free / 2 obstacle, rotated to the camera),
+  one-hot encoded, through conv 4x4 s2, 3x3 s2, 2x2 s1 (ReLU after each) and FC 512;
+- heuristic direction: the theta* bin relative to the camera, a learned 32-d embedding;
+- navigation action: the planner's upcoming action, a learned 32-d embedding;
+
+concatenated into a one-layer GRU, then one linear head for the 3 camera actions and one for
+the value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import linen as nn
+
+from jaxcam import kinematics
+from jaxcam.config import HeuristicConfig, _require
+
+MAP_CLASSES = 3  # unknown, free, obstacle (the values of the global map)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExpoConfig:
+    """Shape of the EXPO network and which inputs it sees (the input ablations of Table 2)."""
+
+    use_map: bool = True
+    use_heuristic: bool = True
+    use_navigation_action: bool = True
+    map_channels: tuple[int, int, int] = (32, 64, 32)  # paper: kernel and stride only; Habitat's SimpleCNN widths
+    map_features: int = 512  # paper Suppl. C
+    embedding_size: int = 32  # paper Suppl. C, both embeddings
+    hidden_size: int = 512  # GRU width (Habitat's default; the paper does not say)
+
+    def validate(self) -> ExpoConfig:
+        _require(self.use_map or self.use_heuristic or self.use_navigation_action,
+                 "the EXPO network needs at least one input; keep one of map, heuristic, navigation action")
+        for name in ("map_features", "embedding_size", "hidden_size"):
+            _require(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
+        _require(len(self.map_channels) == 3 and min(self.map_channels) > 0,
+                 f"map_channels must be three positive widths, got {self.map_channels}")
+        return self
+
+
+def _orthogonal(scale: float):
+    return nn.initializers.orthogonal(scale)
+
+
+class MapEncoder(nn.Module):
+    """uint8[B, n, n] map crop -> float32[B, features]."""
+
+    channels: tuple[int, int, int]
+    features: int
+
+    @nn.compact
+    def __call__(self, crop):
+        x = jax.nn.one_hot(crop.astype(jnp.int32), MAP_CLASSES, dtype=jnp.float32)
+        for width, kernel, stride in zip(self.channels, (4, 3, 2), (2, 2, 1), strict=True):
+            x = nn.relu(nn.Conv(width, (kernel, kernel), (stride, stride), padding="VALID",
+                                kernel_init=_orthogonal(math.sqrt(2)))(x))
+        x = x.reshape(x.shape[0], -1)
+        return nn.relu(nn.Dense(self.features, kernel_init=_orthogonal(math.sqrt(2)))(x))
+
+
+class ExpoNetwork(nn.Module):
+    """The EXPO actor-critic; see the module docstring."""
+
+    config: ExpoConfig = ExpoConfig()
+    num_heuristic_bins: int = HeuristicConfig().direction_bins
+    num_navigation_actions: int = kinematics.NUM_NAVIGATION_ACTIONS
+    num_camera_actions: int = kinematics.NUM_CAMERA_ACTIONS
+
+    def initialize_hidden(self, batch_size: int) -> jax.Array:
+        return jnp.zeros((batch_size, self.config.hidden_size), jnp.float32)
+
+    @nn.compact
+    def __call__(self, hidden, observation, episode_start):
+        config = self.config
+        features = []
+        if config.use_map:
+            features.append(MapEncoder(config.map_channels, config.map_features)(observation["map"]))
+        if config.use_heuristic:
+            features.append(nn.Embed(self.num_heuristic_bins, config.embedding_size)(
+                observation["heuristic_direction"].astype(jnp.int32)))
+        if config.use_navigation_action:
+            features.append(nn.Embed(self.num_navigation_actions, config.embedding_size)(
+                observation["upcoming_navigation_action"].astype(jnp.int32)))
+        inputs = jnp.concatenate(features, axis=-1)
+        # A new episode starts from a blank memory (PPO passes the flag of the step).
+        hidden = jnp.where(episode_start[:, None], 0.0, hidden)
+        hidden, output = nn.GRUCell(config.hidden_size)(hidden, inputs)
+        logits = nn.Dense(self.num_camera_actions, kernel_init=_orthogonal(0.01))(output)
+        value = nn.Dense(1, kernel_init=_orthogonal(1.0))(output)[:, 0]
+        return hidden, logits, value
+
+
+def count_parameters(params) -> int:
+    return int(sum(np.prod(leaf.shape) for leaf in jax.tree_util.tree_leaves(params)))

@@ -1,0 +1,103 @@
+"""The EXPO network: shapes, the ablation switches really remove an input, GRU reset, loading."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxcam import checkpoint
+from jaxcam.agents.learned import expo_camera, load_camera_policy, parameter_template
+from jaxcam.agents.networks import ExpoConfig, ExpoNetwork, count_parameters
+
+BATCH = 3
+
+
+def _observation(key, batch=BATCH):
+    map_key, heuristic_key, action_key = jax.random.split(key, 3)
+    return {
+        "map": jax.random.randint(map_key, (batch, 50, 50), 0, 3).astype(jnp.uint8),
+        "heuristic_direction": jax.random.randint(heuristic_key, (batch,), 0, 36),
+        "upcoming_navigation_action": jax.random.randint(action_key, (batch,), 0, 3),
+    }
+
+
+def _init(config: ExpoConfig):
+    network = ExpoNetwork(config)
+    observation = _observation(jax.random.PRNGKey(1))
+    hidden = network.initialize_hidden(BATCH)
+    params = network.init(jax.random.PRNGKey(0), hidden, observation, jnp.zeros(BATCH, bool))
+    return network, params, observation, hidden
+
+
+def test_shapes_and_paper_widths():
+    network, params, observation, hidden = _init(ExpoConfig())
+    new_hidden, logits, value = network.apply(params, hidden, observation, jnp.zeros(BATCH, bool))
+    assert new_hidden.shape == (BATCH, 512) and logits.shape == (BATCH, 3) and value.shape == (BATCH,)
+    encoder = params["params"]["MapEncoder_0"]
+    assert encoder["Dense_0"]["kernel"].shape[1] == 512  # FC 512 after the convs
+    assert [encoder[f"Conv_{i}"]["kernel"].shape[:2] for i in range(3)] == [(4, 4), (3, 3), (2, 2)]
+    assert params["params"]["Embed_0"]["embedding"].shape == (36, 32)
+    assert params["params"]["Embed_1"]["embedding"].shape == (3, 32)  # FORWARD, TURN_LEFT, TURN_RIGHT
+    assert count_parameters(params) > 1_000_000
+
+
+@pytest.mark.parametrize("switch, entry", [("use_map", "map"), ("use_heuristic", "heuristic_direction"),
+                                           ("use_navigation_action", "upcoming_navigation_action")])
+def test_an_ablated_input_changes_nothing_and_a_kept_one_does(switch, entry):
+    ablated = dataclasses.replace(ExpoConfig(hidden_size=32), **{switch: False})
+    for config, should_matter in ((ablated, False), (ExpoConfig(hidden_size=32), True)):
+        network, params, observation, hidden = _init(config)
+        other = dict(observation)
+        other[entry] = _observation(jax.random.PRNGKey(7))[entry]
+        start = jnp.zeros(BATCH, bool)
+        _, logits, value = network.apply(params, hidden, observation, start)
+        _, other_logits, other_value = network.apply(params, hidden, other, start)
+        differs = not (np.allclose(logits, other_logits) and np.allclose(value, other_value))
+        assert differs == should_matter, (switch, config)
+
+
+def test_no_input_at_all_is_refused():
+    with pytest.raises(ValueError, match="at least one input"):
+        ExpoConfig(use_map=False, use_heuristic=False, use_navigation_action=False).validate()
+
+
+def test_episode_start_resets_the_memory():
+    network, params, observation, _ = _init(ExpoConfig(hidden_size=32))
+    stale = jnp.full((BATCH, 32), 0.7)
+    fresh = network.initialize_hidden(BATCH)
+    starts = jnp.ones(BATCH, bool)
+    assert np.allclose(network.apply(params, stale, observation, starts)[1],
+                       network.apply(params, fresh, observation, starts)[1])
+    assert not np.allclose(network.apply(params, stale, observation, ~starts)[1],
+                           network.apply(params, fresh, observation, ~starts)[1])
+
+
+def test_camera_policy_round_trip_through_a_run_directory(tmp_path):
+    config = ExpoConfig(hidden_size=16)
+    network, params, _, _ = _init(config)
+    checkpoint.write_json(tmp_path / checkpoint.CONFIG, {"network": dataclasses.asdict(config)})
+    checkpoint.save_tree(tmp_path / checkpoint.POLICY, params)
+    camera, _ = load_camera_policy(tmp_path, greedy=True)
+    single = jax.tree_util.tree_map(lambda x: x[0], _observation(jax.random.PRNGKey(2)))
+    key = jax.random.PRNGKey(3)
+    action, hidden = camera.act(camera.params, single, camera.init(), key)
+    batched = jax.tree_util.tree_map(lambda x: x[None], single)
+    expected_hidden, logits, _ = network.apply(params, network.initialize_hidden(1), batched, jnp.zeros(1, bool))
+    assert hidden.shape == (16,) and np.allclose(hidden, expected_hidden[0], atol=1e-6)
+    assert int(action) == int(jnp.argmax(logits[0]))
+    sampled = expo_camera(network, params).act(params, single, camera.init(), key)[0]
+    assert 0 <= int(sampled) < 3
+
+
+def test_loading_refuses_another_config_and_a_damaged_file(tmp_path):
+    network, params, _, _ = _init(ExpoConfig(hidden_size=16))
+    checkpoint.save_tree(tmp_path / checkpoint.POLICY, params)
+    with pytest.raises(ValueError, match="does not fit this config"):
+        checkpoint.load_tree(tmp_path / checkpoint.POLICY, parameter_template(ExpoNetwork(ExpoConfig(hidden_size=8))))
+    (tmp_path / checkpoint.POLICY).write_bytes((tmp_path / checkpoint.POLICY).read_bytes()[:100])
+    with pytest.raises(ValueError, match="damaged or truncated"):
+        checkpoint.load_tree(tmp_path / checkpoint.POLICY, parameter_template(network))
+    with pytest.raises(ValueError, match="no training run"):
+        load_camera_policy(tmp_path / "missing")
