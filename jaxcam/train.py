@@ -236,7 +236,9 @@ def chunk_runner(setup: Setup):
 
         return jax.lax.scan(body, runner_state, jnp.arange(size))
 
-    compiled = jax.jit(run, donate_argnums=0)
+    # No buffer donation: a Ctrl-C lands while a chunk runs, and the state it started from must
+    # still be readable then to be saved (the runner state is small next to the GPU's memory).
+    compiled = jax.jit(run)
     return lambda runner_state, count: compiled(runner_state, setup.env_params, jnp.int32(count))
 
 
@@ -377,7 +379,6 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
         while done_updates < ppo.num_updates:
             count = min(setup.updates_per_chunk, ppo.num_updates - done_updates)
             chunk_start = time.perf_counter()
-            previous_state = runner_state
             runner_state, metrics = run(runner_state, count)
             jax.block_until_ready(runner_state.update_index)
             seconds = time.perf_counter() - chunk_start
@@ -386,7 +387,6 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
             records = _records(metrics, done_updates, count, ppo.batch_size, seconds)
             bad = _first_bad_update(records)
             if bad is not None:
-                del previous_state  # donated: the last good state is the checkpoint on disk
                 raise TrainingFailed(f"the loss became NaN at update {bad['update']} (frame {bad['frames']:,}); "
                                      f"training stopped, the last good checkpoint (update {last_checkpoint}) is "
                                      f"kept in {config.out}; try a lower --learning-rate or --max-grad-norm")
@@ -413,13 +413,10 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
     except KeyboardInterrupt:
         bar.close()
         tensorboard.close()
-        try:
-            run_dir.save(runner_state, done_updates * ppo.batch_size)
-            print(f"interrupted at update {done_updates}: checkpoint saved in {config.out}; rerun the same command "
-                  "to resume", file=sys.stderr)
-        except RuntimeError:  # interrupted between a chunk's return and its assignment: its input was donated
-            print(f"interrupted: the checkpoint of update {last_checkpoint} in {config.out} is kept; rerun the same "
-                  "command to resume", file=sys.stderr)
+        # ``runner_state`` is the state after the last completed chunk (a chunk cut short is redone).
+        run_dir.save(runner_state, int(runner_state.update_index) * ppo.batch_size)
+        print(f"interrupted at update {int(runner_state.update_index)}: checkpoint saved in {config.out}; rerun the "
+              "same command to resume", file=sys.stderr)
         raise
     bar.close()
     run_dir.save(runner_state, done_updates * ppo.batch_size)
