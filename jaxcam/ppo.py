@@ -17,7 +17,11 @@ the zero hidden state. A class attribute ``recurrent = False`` declares that the
 from shuffled single transitions (as PureJaxRL does for feed-forward nets). Networks without
 the attribute are treated as recurrent: the loss re-runs them over time (``lax.scan``) from the
 hidden stored at the rollout's start, with the stored ``episode_start`` flags, and minibatches
-are whole env sequences (cut along environments, never along time).
+are whole env sequences (cut along environments, never along time). A recurrent network may
+also offer ``encode(observation) -> features`` (no hidden state) and ``recurrent_step(hidden,
+features, episode_start)``, ``__call__`` being their composition (``ExpoNetwork`` does): the
+loss then encodes all ``[T * B]`` observations in one batched call and scans only the recurrent
+step, the same numbers with T times fewer sequential encoder calls.
 
 Truncation is not termination. At a step that ends by truncation the return is bootstrapped
 with ``gamma * V(final observation)``: when the env puts ``info["final_observation"]`` (gymnax
@@ -261,6 +265,12 @@ class RecurrentMLPActorCritic(nn.Module):
         return hidden, _policy_heads(actor, self.action_dims), value
 
 
+def has_split_encoder(network) -> bool:
+    """The network offers ``encode(observation) -> features`` and ``recurrent_step(hidden,
+    features, episode_start) -> (hidden, logits, value)`` with ``__call__`` their composition."""
+    return callable(getattr(network, "encode", None)) and callable(getattr(network, "recurrent_step", None))
+
+
 def is_recurrent(network) -> bool:
     """Whether the loss must re-run ``network`` over time (unknown networks: yes, the safe choice)."""
     return bool(getattr(network, "recurrent", True))
@@ -407,9 +417,15 @@ class Trainer:
     runner state's key, and the learning-rate schedule from the optimizer's step count.
     """
 
-    def __init__(self, config: PPOConfig, env, env_params, network, info_keys: tuple[str, ...] = ()):
+    def __init__(self, config: PPOConfig, env, env_params, network, info_keys: tuple[str, ...] = (),
+                 unroll_epochs: bool | None = None):
         config.validate()
         self.config = config
+        # Epochs x minibatches as straight-line code instead of lax.scan: measured on XLA's CPU
+        # backend, a convolution's gradient inside a while loop ran 25x slower than outside one
+        # (ExpoNetwork's encoder, 512 samples: 18 s against 0.75 s), so None unrolls on the CPU;
+        # on a GPU the scan keeps compilation small.
+        self.unroll_epochs = jax.default_backend() == "cpu" if unroll_epochs is None else bool(unroll_epochs)
         self.env = env
         self.env_params = env_params
         self.network = network
@@ -565,6 +581,22 @@ class Trainer:
                                                   episode_start)
             return log_probability(logits, action), entropy(logits), value
 
+        if has_split_encoder(self.network):
+            # The encoder sees no hidden state: run it once on all [T * B] observations and
+            # scan only the recurrent step (one big batched CNN instead of T small ones).
+            steps, batch = episode_start.shape[:2]
+            flat = jax.tree_util.tree_map(lambda leaf: leaf.reshape((steps * batch,) + leaf.shape[2:]), observation)
+            features = self.network.apply(params, flat, method="encode")
+            features = features.reshape((steps, batch) + features.shape[1:])
+
+            def recurrent_step(hidden, inputs):
+                features_t, start_t, action_t = inputs
+                hidden, logits, value = self.network.apply(params, hidden, features_t, start_t, method="recurrent_step")
+                return hidden, (log_probability(logits, action_t), entropy(logits), value)
+
+            _, outputs = jax.lax.scan(recurrent_step, initial_hidden, (features, episode_start, action))
+            return outputs
+
         def step(hidden, inputs):
             observation_t, start_t, action_t = inputs
             hidden, logits, value = self.network.apply(params, hidden, observation_t, start_t)
@@ -620,10 +652,25 @@ class Trainer:
             else:
                 flat = minibatches_of_transitions(epoch_key, batch, config.num_minibatches)
                 minibatches = (flat, jnp.zeros(config.num_minibatches))  # no hidden to carry
-            return jax.lax.scan(minibatch_step, carry, minibatches)
+            if not self.unroll_epochs:
+                return jax.lax.scan(minibatch_step, carry, minibatches)
+            rows = []
+            for index in range(config.num_minibatches):
+                carry, row = minibatch_step(carry, jax.tree_util.tree_map(lambda leaf, i=index: leaf[i], minibatches))
+                rows.append(row)
+            return carry, jax.tree_util.tree_map(lambda *values: jnp.stack(values), *rows)
 
-        (params, opt_state), loss_metrics = jax.lax.scan(
-            epoch, (runner_state.params, runner_state.opt_state), jax.random.split(epochs_key, config.update_epochs))
+        epoch_keys = jax.random.split(epochs_key, config.update_epochs)
+        carry = (runner_state.params, runner_state.opt_state)
+        if self.unroll_epochs:
+            rows = []
+            for index in range(config.update_epochs):
+                carry, row = epoch(carry, epoch_keys[index])
+                rows.append(row)
+            loss_metrics = jax.tree_util.tree_map(lambda *values: jnp.stack(values), *rows)
+        else:
+            carry, loss_metrics = jax.lax.scan(epoch, carry, epoch_keys)
+        params, opt_state = carry
         done = rollout.terminated | rollout.truncated
         episodes_done = jnp.sum(done.astype(jnp.int32))
         metrics = {name: jnp.mean(value) for name, value in loss_metrics.items()}
@@ -642,13 +689,15 @@ class Trainer:
         return runner_state, metrics
 
 
-def make_trainer(config: PPOConfig, env, env_params, network, info_keys: tuple[str, ...] = ()) -> Trainer:
+def make_trainer(config: PPOConfig, env, env_params, network, info_keys: tuple[str, ...] = (),
+                 unroll_epochs: bool | None = None) -> Trainer:
     """A ``Trainer`` for ``network`` on ``env`` (see the module docstring for the protocols).
 
     ``info_keys`` name entries of the step's info whose mean over the steps where an episode
     ended goes into the metrics (jaxcam: success, spl, progress, ppl, motor_use).
+    ``unroll_epochs``: run the epochs and minibatches as unrolled code (None: on the CPU only).
     """
-    return Trainer(config, env, env_params, network, info_keys)
+    return Trainer(config, env, env_params, network, info_keys, unroll_epochs)
 
 
 def windowed_episode_return(episode_return, episodes_done, window: int = 10) -> np.ndarray:

@@ -35,11 +35,12 @@ def test_shapes_and_paper_widths():
     network, params, observation, hidden = _init(ExpoConfig())
     new_hidden, logits, value = network.apply(params, hidden, observation, jnp.zeros(BATCH, bool))
     assert new_hidden.shape == (BATCH, 512) and logits.shape == (BATCH, 3) and value.shape == (BATCH,)
-    encoder = params["params"]["MapEncoder_0"]
+    encoder = params["params"]["map_encoder"]
     assert encoder["Dense_0"]["kernel"].shape[1] == 512  # FC 512 after the convs
     assert [encoder[f"Conv_{i}"]["kernel"].shape[:2] for i in range(3)] == [(4, 4), (3, 3), (2, 2)]
-    assert params["params"]["Embed_0"]["embedding"].shape == (36, 32)
-    assert params["params"]["Embed_1"]["embedding"].shape == (3, 32)  # FORWARD, TURN_LEFT, TURN_RIGHT
+    assert params["params"]["heuristic_embedding"]["embedding"].shape == (36, 32)
+    # FORWARD, TURN_LEFT, TURN_RIGHT
+    assert params["params"]["navigation_embedding"]["embedding"].shape == (3, 32)
     assert count_parameters(params) > 1_000_000
 
 

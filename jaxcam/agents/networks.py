@@ -73,35 +73,52 @@ class MapEncoder(nn.Module):
 
 
 class ExpoNetwork(nn.Module):
-    """The EXPO actor-critic; see the module docstring."""
+    """The EXPO actor-critic; see the module docstring.
+
+    ``encode`` (the inputs' encoders, no memory) and ``recurrent_step`` (GRU and heads) are
+    separate methods so PPO's loss can encode a whole rollout in one batched call.
+    """
 
     config: ExpoConfig = ExpoConfig()
     num_heuristic_bins: int = HeuristicConfig().direction_bins
     num_navigation_actions: int = kinematics.NUM_NAVIGATION_ACTIONS
     num_camera_actions: int = kinematics.NUM_CAMERA_ACTIONS
 
+    def setup(self):
+        config = self.config
+        if config.use_map:
+            self.map_encoder = MapEncoder(config.map_channels, config.map_features)
+        if config.use_heuristic:
+            self.heuristic_embedding = nn.Embed(self.num_heuristic_bins, config.embedding_size)
+        if config.use_navigation_action:
+            self.navigation_embedding = nn.Embed(self.num_navigation_actions, config.embedding_size)
+        self.gru = nn.GRUCell(config.hidden_size)
+        self.actor = nn.Dense(self.num_camera_actions, kernel_init=_orthogonal(0.01))
+        self.critic = nn.Dense(1, kernel_init=_orthogonal(1.0))
+
     def initialize_hidden(self, batch_size: int) -> jax.Array:
         return jnp.zeros((batch_size, self.config.hidden_size), jnp.float32)
 
-    @nn.compact
-    def __call__(self, hidden, observation, episode_start):
+    def encode(self, observation):
+        """float32[B, F]: the concatenated features of the inputs the config keeps."""
         config = self.config
         features = []
         if config.use_map:
-            features.append(MapEncoder(config.map_channels, config.map_features)(observation["map"]))
+            features.append(self.map_encoder(observation["map"]))
         if config.use_heuristic:
-            features.append(nn.Embed(self.num_heuristic_bins, config.embedding_size)(
-                observation["heuristic_direction"].astype(jnp.int32)))
+            features.append(self.heuristic_embedding(observation["heuristic_direction"].astype(jnp.int32)))
         if config.use_navigation_action:
-            features.append(nn.Embed(self.num_navigation_actions, config.embedding_size)(
-                observation["upcoming_navigation_action"].astype(jnp.int32)))
-        inputs = jnp.concatenate(features, axis=-1)
+            features.append(self.navigation_embedding(observation["upcoming_navigation_action"].astype(jnp.int32)))
+        return jnp.concatenate(features, axis=-1)
+
+    def recurrent_step(self, hidden, features, episode_start):
         # A new episode starts from a blank memory (PPO passes the flag of the step).
         hidden = jnp.where(episode_start[:, None], 0.0, hidden)
-        hidden, output = nn.GRUCell(config.hidden_size)(hidden, inputs)
-        logits = nn.Dense(self.num_camera_actions, kernel_init=_orthogonal(0.01))(output)
-        value = nn.Dense(1, kernel_init=_orthogonal(1.0))(output)[:, 0]
-        return hidden, logits, value
+        hidden, output = self.gru(hidden, features)
+        return hidden, self.actor(output), self.critic(output)[:, 0]
+
+    def __call__(self, hidden, observation, episode_start):
+        return self.recurrent_step(hidden, self.encode(observation), episode_start)
 
 
 def count_parameters(params) -> int:

@@ -1,0 +1,84 @@
+"""Training throughput of EXPO + a planner: frames/s of whole PPO updates against the number of envs.
+
+Usage::
+
+    python -m benchmarks.train                                  # CPU: 16 and 64 envs, houseexpo train
+    python -m benchmarks.train --batches 128 512 2048 8192      # on a GPU
+
+A measured unit is what ``python -m jaxcam.train`` runs between two progress lines: a compiled
+chunk of PPO updates (rollout of ``--num-steps`` steps of every env: planner, env, camera
+network; then GAE and the epochs over minibatches). ``compile_seconds`` is the first chunk's
+wall time (tracing, compilation and one run), the target being under 60 s; the rate is the
+steady state of later chunks. ``rollout_share`` is the part of an update spent collecting the
+rollout (the same rollout timed alone), so what remains is the learning. Appends to
+``benchmarks/results/train.md`` and ``train.jsonl``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import jax
+
+from benchmarks.harness import ResultWriter, block, device_memory_bytes, time_compiled
+from jaxcam.train import TrainConfig, build
+
+COLUMNS = ["benchmark", "variant", "num_envs", "grid", "steps_per_second", "us_per_env_step", "compile_seconds",
+           "rollout_share", "device_memory_mb"]
+
+
+def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int) -> None:
+    setup = build(config)
+    trainer = setup.trainer
+    runner_state = trainer.init(jax.random.PRNGKey(config.seed))
+    block(runner_state)
+    start = time.perf_counter()
+    runner_state, _ = setup.run_chunk(runner_state, updates_per_chunk)
+    block(runner_state)
+    compile_seconds = time.perf_counter() - start
+    start = time.perf_counter()
+    for _ in range(repeats):
+        runner_state, _ = setup.run_chunk(runner_state, updates_per_chunk)
+    block(runner_state)
+    seconds = (time.perf_counter() - start) / (repeats * updates_per_chunk)
+    _, rollout_seconds = time_compiled(trainer.collect, (runner_state,), minimum_seconds=0.5, minimum_calls=2)
+    rate = trainer.config.batch_size / seconds
+    memory = device_memory_bytes()
+    grid = "x".join(str(n) for n in setup.env_params.scenes.shape) + f" {config.family}/{config.split}"
+    writer.add(benchmark="train_update", variant=f"{config.agent}, {config.num_steps}-step rollouts",
+               num_envs=config.num_envs, grid=grid, steps_per_second=rate, us_per_env_step=1e6 / rate,
+               compile_seconds=compile_seconds, rollout_share=min(1.0, rollout_seconds / seconds),
+               device_memory_mb=None if memory is None else memory / 2**20)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--agent", default="occant+expo")
+    parser.add_argument("--family", default="houseexpo")
+    parser.add_argument("--split", default="train")
+    parser.add_argument("--batches", type=int, nargs="+", default=[16, 64])
+    parser.add_argument("--num-steps", type=int, default=TrainConfig.num_steps, help="rollout length per update")
+    parser.add_argument("--updates-per-chunk", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=2, help="timed chunks after the compiling one")
+    parser.add_argument("--num-train-episodes", type=int, default=32,
+                        help="episode bank size (the step cost does not depend on it; sampling does)")
+    arguments = parser.parse_args(argv)
+    writer = ResultWriter("train", COLUMNS)
+    writer.header()
+    for num_envs in arguments.batches:
+        batch = num_envs * arguments.num_steps
+        config = dataclasses.replace(
+            TrainConfig(), agent=arguments.agent, family=arguments.family, split=arguments.split, num_envs=num_envs,
+            num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
+            total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
+            log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
+            num_minibatches=min(TrainConfig.num_minibatches, num_envs))
+        bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats)
+    markdown, _ = writer.write()
+    print(f"written to {markdown}")
+
+
+if __name__ == "__main__":
+    main()
