@@ -47,7 +47,8 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int) -> 
     rate = trainer.config.batch_size / seconds
     memory = device_memory_bytes()
     grid = "x".join(str(n) for n in setup.env_params.scenes.shape) + f" {config.family}/{config.split}"
-    writer.add(benchmark="train_update", variant=f"{config.agent}, {config.num_steps}-step rollouts",
+    epochs = "unrolled" if trainer.unroll_epochs else "scanned"
+    writer.add(benchmark="train_update", variant=f"{config.agent}, {config.num_steps}-step rollouts, epochs {epochs}",
                num_envs=config.num_envs, grid=grid, steps_per_second=rate, us_per_env_step=1e6 / rate,
                compile_seconds=compile_seconds, rollout_share=min(1.0, rollout_seconds / seconds),
                device_memory_mb=None if memory is None else memory / 2**20)
@@ -62,19 +63,22 @@ def main(argv=None):
     parser.add_argument("--num-steps", type=int, default=TrainConfig.num_steps, help="rollout length per update")
     parser.add_argument("--updates-per-chunk", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=2, help="timed chunks after the compiling one")
+    parser.add_argument("--unroll", choices=["auto", "yes", "no", "both"], default="auto",
+                        help="PPO epochs unrolled or scanned (auto: unrolled on the CPU); both: measure each")
     parser.add_argument("--num-train-episodes", type=int, default=32,
                         help="episode bank size (the step cost does not depend on it; sampling does)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("train", COLUMNS)
     writer.header()
-    for num_envs in arguments.batches:
+    unroll_choices = {"auto": [None], "yes": [True], "no": [False], "both": [True, False]}[arguments.unroll]
+    for num_envs, unroll in ((n, u) for n in arguments.batches for u in unroll_choices):
         batch = num_envs * arguments.num_steps
         config = dataclasses.replace(
             TrainConfig(), agent=arguments.agent, family=arguments.family, split=arguments.split, num_envs=num_envs,
             num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
             total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
             log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
-            num_minibatches=min(TrainConfig.num_minibatches, num_envs))
+            num_minibatches=min(TrainConfig.num_minibatches, num_envs), unroll_epochs=unroll)
         bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats)
     markdown, _ = writer.write()
     print(f"written to {markdown}")

@@ -5,8 +5,9 @@
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
 # come back from $OUT). The tables resume: agents already in experiments/results/table3_*.json are kept.
-# The train stage trains EXPO on top of each planner in TRAIN_PLANNERS (default "occant"); training is
-# stopped with SIGINT at its limit, which makes jaxcam.train save a checkpoint first.
+# The train stage trains the runs of experiments/expo_runs.txt named in TRAIN_RUNS (default "expo-occant
+# expo-fbe"), each for at most TRAIN_LIMIT seconds: SIGINT at the limit makes jaxcam.train save a checkpoint
+# first (the checkpoint itself is too large to come back; the policy weights do, as $OUT/NAME-policy.npz).
 # tyro is not on the device machine: carry its wheels in .whl (see NOTES.md, "GPU sessions").
 set -u
 export PYTHONPATH=. PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_MEM_FRACTION=0.9 JAXCAM_COMMIT=${JAXCAM_COMMIT:-unknown}
@@ -43,10 +44,11 @@ for name in $STAGES; do
       stage "${TRANSFER_LIMIT:-110}" python -m experiments.planner_table --family transfer --resume \
         --out experiments/results/table3_transfer ;;
     train)
-      for planner in ${TRAIN_PLANNERS:-occant}; do
-        stage "${TRAIN_LIMIT:-240}" python -m jaxcam.train --agent "$planner+expo" --out "runs/expo-$planner" \
-          --eval-every 1000000 --no-progress ${TRAIN_ARGS:-}
-        [ -f "runs/expo-$planner/policy.npz" ] && cp "runs/expo-$planner/policy.npz" "$OUT/expo-$planner-policy.npz"
+      for name in ${TRAIN_RUNS:-expo-occant expo-fbe}; do
+        options=$(awk -v name="$name" '$1 == name { $1 = ""; print }' experiments/expo_runs.txt)
+        [ -n "$options" ] || { echo "no run $name in experiments/expo_runs.txt"; continue; }
+        stage "${TRAIN_LIMIT:-240}" python -m jaxcam.train --out "runs/$name" $options --no-progress ${TRAIN_ARGS:-}
+        [ -f "runs/$name/policy.npz" ] && cp "runs/$name/policy.npz" "$OUT/$name-policy.npz"
       done ;;
     *) echo "unknown stage $name (bench, tables, train)" ;;
   esac

@@ -91,6 +91,8 @@ class TrainConfig:
 
     hidden_size: int = _NETWORK.hidden_size
     """GRU width of the camera network."""
+    unroll_epochs: bool | None = None
+    """Compile PPO's epochs x minibatches unrolled (default: on the CPU only; see jaxcam.ppo)."""
     no_map_input: bool = False
     """Ablation (Table 2): the network does not see the egocentric map."""
     no_heuristic_input: bool = False
@@ -207,7 +209,7 @@ def _build(config: TrainConfig) -> Setup:
     wrapped = PlannerCameraEnv(env, agent.navigation)
     network = ExpoNetwork(config.network_config())
     ppo = config.ppo_config()
-    trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS)
+    trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS, unroll_epochs=config.unroll_epochs)
     updates_per_chunk = max(1, min(ppo.num_updates, config.log_every // ppo.batch_size))
     setup = Setup(config, wrapped, params, network, trainer, updates_per_chunk, None)
     setup.run_chunk = chunk_runner(setup)
