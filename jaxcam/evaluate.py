@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxcam import distributed
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
     MAPPER_OF,
@@ -118,14 +119,17 @@ class Evaluator:
 
     def __init__(self, agent: Agent, family: str, split: str, episode_set, num_steps: int = 500,
                  batch_size: int = 1024, agent_config: AgentConfig = AgentConfig(), camera: CameraPolicy | None = None,
-                 progress: bool = True, name: str | None = None):
+                 progress: bool = True, name: str | None = None, mesh=None):
         self.agent, self.family, self.split, self.episode_set = agent, family, split, episode_set
+        self.mesh = mesh if mesh is not None and mesh.devices.size > 1 else None
         self.num_steps, self.progress, self.name = num_steps, progress, name or agent.name
         self.wrapped, self.params = build(agent, family, split, episode_set, agent_config)
         world = self.wrapped.config.core.world
         self.camera = camera or rule_camera(agent.camera, agent_config, world.heading_step_degrees)
         self.sweep = make_sweep(self.wrapped, self.camera, num_steps)
         self.batch_size = batch_size
+        if self.mesh is not None:
+            self.params = distributed.replicate(self.params, self.mesh)
 
     def __call__(self, seeds=DEFAULT_SEEDS, camera_params=None) -> dict:
         camera_params = self.camera.params if camera_params is None else camera_params
@@ -133,6 +137,10 @@ class Evaluator:
         num_episodes = episode_set.num_episodes
         jobs = [(seed, index) for seed in seeds for index in range(num_episodes)]
         batch_size = min(self.batch_size, len(jobs))
+        if self.mesh is not None:  # every device gets the same share of each chunk
+            devices = self.mesh.devices.size
+            batch_size = -(-batch_size // devices) * devices
+            camera_params = distributed.replicate(camera_params, self.mesh)
         records, curves = [], []
         start = time.perf_counter()
         bar = episode_module.progress_bar(len(jobs), self.progress, self.name, unit="episode")
@@ -141,6 +149,8 @@ class Evaluator:
             padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
             episode_index = jnp.asarray([index for _, index in padded], jnp.int32)
             keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed), index) for seed, index in padded])
+            if self.mesh is not None:
+                episode_index, keys = distributed.shard_batch((episode_index, keys), self.mesh)
             record, curve = self.sweep(self.params, episode_index, keys, camera_params)
             records.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], record))
             curves.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], curve))
@@ -177,10 +187,12 @@ def summarise(name, family, split, episode_set, seeds, num_steps, records, curve
 
 def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS, num_steps: int = 500,
                    batch_size: int = 1024, agent_config: AgentConfig = AgentConfig(),
-                   camera: CameraPolicy | None = None, progress: bool = True, name: str | None = None) -> dict:
-    """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict."""
+                   camera: CameraPolicy | None = None, progress: bool = True, name: str | None = None,
+                   mesh=None) -> dict:
+    """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict. ``mesh``
+    (``jaxcam.distributed.make_mesh``) spreads each chunk's episodes over its devices."""
     return Evaluator(agent, family, split, episode_set, num_steps, batch_size, agent_config, camera, progress,
-                     name)(seeds)
+                     name, mesh)(seeds)
 
 
 def one_line(summary: dict) -> str:
@@ -229,6 +241,8 @@ def parse_arguments(argv=None):
     parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS), help="seeds (default 0 1 2 3 4)")
     parser.add_argument("--steps", type=int, default=500, help="step budget per episode (default 500)")
     parser.add_argument("--batch-size", type=int, default=1024, help="envs per compiled chunk (default 1024)")
+    parser.add_argument("--devices", type=int, default=None,
+                        help="local devices to spread each chunk's episodes over (default: all)")
     parser.add_argument("--out", default=None, help="write OUT.md and OUT.json (default: print only)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
@@ -250,6 +264,7 @@ def main(argv=None) -> int:
             episode_set = episode_set_for(arguments.family, arguments.split, arguments.num_goals)
         if arguments.num_episodes is not None:
             episode_set = episode_module.subset(episode_set, arguments.num_episodes)
+        mesh = distributed.make_mesh(arguments.devices)
         camera, name = None, None
         if any(agent.learned for agent in agents):
             if arguments.checkpoint is None:
@@ -264,7 +279,8 @@ def main(argv=None) -> int:
                 name = f"{agent.name} ({Path(arguments.checkpoint).name})"
             summary = evaluate_agent(agent, arguments.family, arguments.split, episode_set, tuple(arguments.seeds),
                                      arguments.steps, arguments.batch_size, progress=not arguments.no_progress,
-                                     camera=camera if agent.learned else None, name=name if agent.learned else None)
+                                     camera=camera if agent.learned else None, name=name if agent.learned else None,
+                                     mesh=mesh)
             if agent.learned:
                 summary["checkpoint"] = arguments.checkpoint
             summaries.append(summary)

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import checkpoint, evaluate
+from jaxcam import checkpoint, distributed, evaluate
 from jaxcam.agents import MAPPER_OF, Agent, PlannerCameraEnv
 from jaxcam.agents.learned import expo_camera
 from jaxcam.agents.networks import ExpoConfig, ExpoNetwork
@@ -47,7 +47,7 @@ EXIT_INTERRUPTED = 130
 # Fields that may differ between a run and its resume (they do not change what is trained).
 SCHEDULE_FIELDS = frozenset({
     "out", "resume", "progress", "log_every", "checkpoint_every", "eval_every", "eval_episodes", "final_eval",
-    "final_eval_episodes", "final_eval_seeds", "final_eval_families", "eval_batch_size",
+    "final_eval_episodes", "final_eval_seeds", "final_eval_families", "eval_batch_size", "devices",
 })
 
 
@@ -122,6 +122,8 @@ class TrainConfig:
     final_eval_families: tuple[str, ...] = ("houseexpo", "transfer")
     eval_batch_size: int = 1024
     """Envs per compiled evaluation chunk."""
+    devices: int | None = None
+    """Local devices to spread the envs over (default: all; --num-envs must be a multiple)."""
     resume: bool = True
     """Continue from the run directory's checkpoint when there is one."""
     progress: bool = True
@@ -183,11 +185,12 @@ class Setup:
     trainer: object
     updates_per_chunk: int
     run_chunk: object  # (runner_state, count) -> (runner_state, metrics); see chunk_runner
+    mesh: object = None  # jax.sharding.Mesh over the devices the envs are spread on
 
 
 _SETUPS: dict[TrainConfig, Setup] = {}
 # Fields that change neither the env, the network nor the compiled chunk (a cached setup serves them).
-_UNCOMPILED_FIELDS = SCHEDULE_FIELDS - {"log_every"}
+_UNCOMPILED_FIELDS = SCHEDULE_FIELDS - {"log_every", "devices"}
 
 
 def build(config: TrainConfig) -> Setup:
@@ -202,6 +205,8 @@ def build(config: TrainConfig) -> Setup:
 
 def _build(config: TrainConfig) -> Setup:
     agent = config.parsed_agent
+    mesh = distributed.make_mesh(config.devices)
+    distributed.check_divisible(config.num_envs, mesh, "--num-envs")
     env, params = make(family=config.family, split=config.split, num_scenes=config.num_scenes,
                        num_goals=config.num_goals, mapper=MAPPER_OF[agent.navigation],
                        num_episodes=config.num_train_episodes, seed=config.seed, auto_reset=True, reward="camera",
@@ -211,7 +216,9 @@ def _build(config: TrainConfig) -> Setup:
     ppo = config.ppo_config()
     trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS, unroll_epochs=config.unroll_epochs)
     updates_per_chunk = max(1, min(ppo.num_updates, config.log_every // ppo.batch_size))
-    setup = Setup(config, wrapped, params, network, trainer, updates_per_chunk, None)
+    if mesh.devices.size > 1:
+        params = distributed.replicate(params, mesh)
+    setup = Setup(config, wrapped, params, network, trainer, updates_per_chunk, None, mesh)
     setup.run_chunk = chunk_runner(setup)
     return setup
 
@@ -367,6 +374,8 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
             (run_dir.path / "metrics.jsonl").unlink()
         runner_state = trainer.init(key)
         run_dir.write_config(config)
+    if setup.mesh.devices.size > 1:
+        runner_state = distributed.shard_runner_state(runner_state, setup.mesh)
     run = setup.run_chunk
     tensorboard = TensorBoard(run_dir.path)
     evaluator = _periodic_evaluator(config, setup) if config.eval_every else None
@@ -428,7 +437,7 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
                "compile_seconds": compile_seconds, "last": last_record}
     _learning_curves(run_dir.path)
     if config.final_eval:
-        summary["final"] = final_evaluation(config, runner_state.params)
+        summary["final"] = final_evaluation(config, runner_state.params, setup.mesh)
     return summary
 
 
@@ -460,11 +469,11 @@ def _periodic_evaluator(config: TrainConfig, setup: Setup):
     episode_set = evaluate.episode_set_for("houseexpo", "val", config.num_goals)
     episode_set = evaluate.episode_module.subset(episode_set, min(config.eval_episodes, episode_set.num_episodes))
     evaluator = evaluate.Evaluator(agent, "houseexpo", "val", episode_set, batch_size=config.eval_batch_size,
-                                   camera=expo_camera(setup.network), progress=False)
+                                   camera=expo_camera(setup.network), progress=False, mesh=setup.mesh)
     return lambda params: evaluator((0,), camera_params=params)
 
 
-def final_evaluation(config: TrainConfig, params) -> dict:
+def final_evaluation(config: TrainConfig, params, mesh=None) -> dict:
     """The trained camera on the test set of every family of ``final_eval_families``; tables in the run dir."""
     agent = config.parsed_agent
     camera = expo_camera(ExpoNetwork(config.network_config()))
@@ -475,7 +484,7 @@ def final_evaluation(config: TrainConfig, params) -> dict:
             episode_set = evaluate.episode_module.subset(episode_set, min(config.final_eval_episodes,
                                                                           episode_set.num_episodes))
         evaluator = evaluate.Evaluator(agent, family, "test", episode_set, batch_size=config.eval_batch_size,
-                                       camera=camera, progress=config.progress)
+                                       camera=camera, progress=config.progress, mesh=mesh)
         summary = evaluator(tuple(config.final_eval_seeds), camera_params=params)
         summary["checkpoint"] = config.out
         command = (f"python -m jaxcam.evaluate --agents {agent.name} --checkpoint {config.out} --family {family} "

@@ -1,0 +1,59 @@
+"""Run by tests/test_distributed.py in a fresh process with 4 CPU devices (XLA_FLAGS set there).
+
+Prints one JSON line: the largest parameter difference after one PPO update on 1 and on 4
+devices with the same 8 envs, how many devices the env state was spread on, and an evaluation
+sweep's metrics and curves on 1 and on 4 devices.
+"""
+
+import dataclasses
+import json
+
+import jax
+import numpy as np
+
+from jaxcam import distributed, evaluate
+from jaxcam.agents import Agent
+from jaxcam.episodes import subset
+from jaxcam.train import TrainConfig, build
+
+CONFIG = TrainConfig(family="procgen", split="train", num_scenes=4, num_train_episodes=8, num_envs=8, num_steps=8,
+                     num_minibatches=2, update_epochs=1, total_frames=64, log_every=64, eval_every=0,
+                     final_eval=False, hidden_size=16, progress=False)
+
+
+def one_update(devices: int):
+    setup = build(dataclasses.replace(CONFIG, devices=devices))
+    state = setup.trainer.init(jax.random.PRNGKey(0))
+    if devices > 1:
+        state = distributed.shard_runner_state(state, setup.mesh)
+    state, metrics = setup.run_chunk(state, 1)
+    spread = len(jax.tree_util.tree_leaves(state.env_state)[0].sharding.device_set)
+    parameters = [np.asarray(leaf) for leaf in jax.tree_util.tree_leaves(state.params)]
+    return parameters, float(metrics["total_loss"][0]), spread
+
+
+def evaluation(devices: int):
+    episode_set = subset(evaluate.episode_set_for("transfer", "test", 3), 8)
+    mesh = distributed.make_mesh(devices)
+    # The oracle ends its episodes within the budget, so every metric is taken.
+    summary = evaluate.evaluate_agent(Agent.parse("oracle+random"), "transfer", "test", episode_set, seeds=(0,),
+                                      num_steps=300, batch_size=8, progress=False, mesh=mesh)
+    return {name: summary[name] for name in evaluate.METRICS}, summary["curves"]
+
+
+def main():
+    single, single_loss, _ = one_update(1)
+    sharded, sharded_loss, spread = one_update(4)
+    difference = max(float(np.max(np.abs(a - b))) for a, b in zip(single, sharded, strict=True))
+    scale = max(float(np.max(np.abs(a))) for a in single)
+    metrics_one, curves_one = evaluation(1)
+    metrics_four, curves_four = evaluation(4)
+    curve_difference = {name: float(np.max(np.abs(np.subtract(curves_one[name], curves_four[name]))))
+                        for name in curves_one}
+    print(json.dumps({"devices": len(jax.devices()), "spread": spread, "parameter_difference": difference,
+                      "parameter_scale": scale, "loss": [single_loss, sharded_loss],
+                      "metrics": [metrics_one, metrics_four], "curve_difference": curve_difference}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""Envs spread over devices give the same training update and the same evaluation as on one device.
+
+The check runs in a fresh process with 4 CPU devices (``XLA_FLAGS=--xla_force_host_platform_device_count=4``
+must be set before JAX starts), see tests/scripts/sharded_update.py.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from jaxcam import distributed
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def report():
+    environment = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu",
+                   "PYTHONPATH": str(ROOT)}
+    result = subprocess.run([sys.executable, str(ROOT / "tests" / "scripts" / "sharded_update.py")], cwd=ROOT,
+                            env=environment, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def test_one_update_on_four_devices_equals_one_device(report):
+    assert report["devices"] == 4
+    assert report["spread"] == 4  # the env state really was split over the four devices
+    assert report["parameter_difference"] <= 1e-5 * max(1.0, report["parameter_scale"])
+    single, sharded = report["loss"]
+    assert abs(single - sharded) <= 1e-4 * max(1.0, abs(single))
+
+
+def test_evaluation_metrics_are_identical_on_four_devices(report):
+    single, sharded = report["metrics"]
+    assert single["success"] > 0  # episodes ended, so the metrics were really taken
+    assert single == sharded
+    # Explored area sums cells in float32; XLA may vectorise a 2-env shard otherwise than 8 envs.
+    assert report["curve_difference"]["explored_area"] <= 1e-2
+    assert report["curve_difference"]["all_goals_seen"] == 0 and report["curve_difference"]["success_by_step"] == 0
+
+
+def test_device_count_errors_name_the_fix():
+    with pytest.raises(ValueError, match=r"--devices must be in \[1, "):
+        distributed.make_mesh(0)
+    mesh = distributed.make_mesh(1)
+    distributed.check_divisible(6, mesh, "--num-envs")  # one device divides everything
