@@ -4,14 +4,17 @@ Usage::
 
     python -m benchmarks.train                                  # CPU: 16 and 64 envs, houseexpo train
     python -m benchmarks.train --batches 128 512 2048 8192      # on a GPU
+    python -m benchmarks.train --batches 512 --devices 1 2 4 8  # scaling: 512 envs per device
 
 A measured unit is what ``python -m jaxcam.train`` runs between two progress lines: a compiled
 chunk of PPO updates (rollout of ``--num-steps`` steps of every env: planner, env, camera
 network; then GAE and the epochs over minibatches). ``compile_seconds`` is the first chunk's
 wall time (tracing, compilation and one run), the target being under 60 s; the rate is the
 steady state of later chunks. ``rollout_share`` is the part of an update spent collecting the
-rollout (the same rollout timed alone), so what remains is the learning. Appends to
-``benchmarks/results/train.md`` and ``train.jsonl``.
+rollout (the same rollout timed alone), so what remains is the learning. With ``--devices``,
+each batch is the number of envs *per device* (the same config on more devices runs more envs,
+split by ``jaxcam.distributed``) and ``scaling_efficiency`` is the rate over the device count
+times the one-device rate. Appends to ``benchmarks/results/train.md`` and ``train.jsonl``.
 """
 
 from __future__ import annotations
@@ -23,16 +26,20 @@ import time
 import jax
 
 from benchmarks.harness import ResultWriter, block, device_memory_bytes, time_compiled
+from jaxcam import distributed
 from jaxcam.train import TrainConfig, build
 
-COLUMNS = ["benchmark", "variant", "num_envs", "grid", "steps_per_second", "us_per_env_step", "compile_seconds",
-           "rollout_share", "device_memory_mb"]
+COLUMNS = ["benchmark", "variant", "num_envs", "devices", "grid", "steps_per_second", "us_per_env_step",
+           "compile_seconds", "rollout_share", "scaling_efficiency", "device_memory_mb"]
 
 
-def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int) -> None:
+def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, single_device_rate=None) -> float:
     setup = build(config)
     trainer = setup.trainer
     runner_state = trainer.init(jax.random.PRNGKey(config.seed))
+    devices = setup.mesh.devices.size
+    if devices > 1:
+        runner_state = distributed.shard_runner_state(runner_state, setup.mesh)
     block(runner_state)
     start = time.perf_counter()
     runner_state, _ = setup.run_chunk(runner_state, updates_per_chunk)
@@ -43,15 +50,20 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int) -> 
         runner_state, _ = setup.run_chunk(runner_state, updates_per_chunk)
     block(runner_state)
     seconds = (time.perf_counter() - start) / (repeats * updates_per_chunk)
-    _, rollout_seconds = time_compiled(trainer.collect, (runner_state,), minimum_seconds=0.5, minimum_calls=2)
+    rollout_seconds = 0.0
+    if devices == 1:  # the rollout alone, to split the update's time (trainer.collect is not sharded)
+        _, rollout_seconds = time_compiled(trainer.collect, (runner_state,), minimum_seconds=0.5, minimum_calls=2)
     rate = trainer.config.batch_size / seconds
     memory = device_memory_bytes()
     grid = "x".join(str(n) for n in setup.env_params.scenes.shape) + f" {config.family}/{config.split}"
     epochs = "unrolled" if trainer.unroll_epochs else "scanned"
     writer.add(benchmark="train_update", variant=f"{config.agent}, {config.num_steps}-step rollouts, epochs {epochs}",
-               num_envs=config.num_envs, grid=grid, steps_per_second=rate, us_per_env_step=1e6 / rate,
-               compile_seconds=compile_seconds, rollout_share=min(1.0, rollout_seconds / seconds),
+               num_envs=config.num_envs, devices=devices, grid=grid, steps_per_second=rate,
+               us_per_env_step=1e6 / rate, compile_seconds=compile_seconds,
+               rollout_share=min(1.0, rollout_seconds / seconds) if devices == 1 else None,
+               scaling_efficiency=None if single_device_rate is None else rate / (devices * single_device_rate),
                device_memory_mb=None if memory is None else memory / 2**20)
+    return rate
 
 
 def main(argv=None):
@@ -65,21 +77,29 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=2, help="timed chunks after the compiling one")
     parser.add_argument("--unroll", choices=["auto", "yes", "no", "both"], default="auto",
                         help="PPO epochs unrolled or scanned (auto: unrolled on the CPU); both: measure each")
+    parser.add_argument("--devices", type=int, nargs="+", default=[1],
+                        help="device counts to measure; batches are then envs per device (default 1)")
     parser.add_argument("--num-train-episodes", type=int, default=32,
                         help="episode bank size (the step cost does not depend on it; sampling does)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("train", COLUMNS)
     writer.header()
     unroll_choices = {"auto": [None], "yes": [True], "no": [False], "both": [True, False]}[arguments.unroll]
-    for num_envs, unroll in ((n, u) for n in arguments.batches for u in unroll_choices):
-        batch = num_envs * arguments.num_steps
-        config = dataclasses.replace(
-            TrainConfig(), agent=arguments.agent, family=arguments.family, split=arguments.split, num_envs=num_envs,
-            num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
-            total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
-            log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
-            num_minibatches=min(TrainConfig.num_minibatches, num_envs), unroll_epochs=unroll)
-        bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats)
+    for per_device, unroll in ((n, u) for n in arguments.batches for u in unroll_choices):
+        single_device_rate = None
+        for devices in arguments.devices:
+            num_envs = per_device * devices
+            batch = num_envs * arguments.num_steps
+            config = dataclasses.replace(
+                TrainConfig(), agent=arguments.agent, family=arguments.family, split=arguments.split,
+                num_envs=num_envs, num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
+                total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
+                log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
+                num_minibatches=min(TrainConfig.num_minibatches, num_envs), unroll_epochs=unroll, devices=devices)
+            rate = bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats,
+                         single_device_rate)
+            if devices == 1:
+                single_device_rate = rate
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 
