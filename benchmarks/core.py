@@ -12,7 +12,8 @@ first (``compile_seconds``) and reports the steady state; the core step is timed
 ``lax.scan`` over ``--steps`` steps, so Python overhead is not part of the figure.
 
 Baselines in the same run: the full-grid wavefront (``distance_field``) against the bounded
-one the heuristic module uses, and each variant of both.
+one the heuristic module uses, and each variant of both; and one round of each full-grid
+method (``relax_round``), the wavefront work of the planner agents per step.
 """
 
 from __future__ import annotations
@@ -131,14 +132,29 @@ def bench_kernels(writer, grid, num_envs, config: CoreConfig):
         run("bounded_wavefront", f"{method} R={radius}",
             lambda f, c, m=method: geodesic.bounded_distance_field(f, c, radius, config.world.cell_size, method=m),
             free, cells)
-    # The full-grid wavefront is the baseline the bounded kernel replaces: a few envs suffice.
+    bench_full_wavefront(writer, grid, free, cells, config)
+
+
+def bench_full_wavefront(writer, grid, free, cells, config: CoreConfig):
+    """Rows of the full-grid wavefront on ``free`` (bool[B, grid, grid]) from single sources
+    ``cells`` (int32[B, 2]), one row per method of geodesic.DISTANCE_METHODS ("sweep",
+    "jacobi", "lines"): ``full_wavefront`` runs ``distance_field`` to convergence, the baseline
+    the bounded kernel replaces (a few envs suffice); ``relax_round`` is one ``relax_cells``
+    round on the whole batch, the per-step wavefront cost of the anytime planner
+    (``AgentConfig.relaxation_method``)."""
+    num_envs = free.shape[0]
+    sources = jax.vmap(lambda c: jnp.zeros((grid, grid), bool).at[c[0], c[1]].set(True))(cells)
     full_envs = min(num_envs, 16)
     for method in geodesic.DISTANCE_METHODS:
-        sources = jax.vmap(lambda c: jnp.zeros((grid, grid), bool).at[c[0], c[1]].set(True))(cells[:full_envs])
         compile_seconds, seconds = time_compiled(
             jax.jit(jax.vmap(lambda f, s, m=method: geodesic.distance_field(f, s, config.world.cell_size, method=m))),
-            (free[:full_envs], sources))
+            (free[:full_envs], sources[:full_envs]))
         _record(writer, "full_wavefront", method, full_envs, grid, full_envs, seconds, compile_seconds)
+    start = jax.vmap(geodesic.initial_cells)(free, sources)
+    for method in geodesic.RELAX_METHODS:
+        compile_seconds, seconds = time_compiled(
+            jax.jit(jax.vmap(lambda d, f, m=method: geodesic.relax_cells(d, f, 1, method=m))), (start, free))
+        _record(writer, "relax_round", method, num_envs, grid, num_envs, seconds, compile_seconds)
 
 
 def main(argv=None):

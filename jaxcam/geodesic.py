@@ -4,7 +4,8 @@ A distance field is the exact shortest-path length (metres) on the 8-connected g
 free cells: an orthogonal step costs one cell, a diagonal step sqrt(2) cells, and a diagonal
 step is allowed only when both orthogonal cells beside it are free (no corner cutting). It is
 the Bellman fixed point ``d = min(d, min_neighbour(d_neighbour + step))``, which every kernel
-here computes exactly (the variants differ only in the order of the relaxations).
+here computes exactly (the variants differ only in the order of the relaxations; "lines"
+also adds in integer units where sqrt(2) is 3363/2378, 4.4e-8 above it).
 
 All functions work on ONE environment and are jit- and vmap-able.
 """
@@ -165,6 +166,145 @@ def _distance_cells_sweep(free: jax.Array, sources: jax.Array) -> jax.Array:
     return distance
 
 
+# The "lines" method. Its round relaxes the grid along straight lines of 4 families, given by
+# the (row, column) step of a line, one family after the other (Gauss-Seidel across families):
+# diagonals, anti-diagonals, rows, columns. On the HouseExpo plans that order took 3-6 % fewer
+# rounds on average than rows first (same median, 90th percentile and maximum; NOTES.md).
+_LINE_FAMILIES = ((1, 1), (1, -1), (0, 1), (1, 0))
+# It computes in integer-valued float32 units: an orthogonal step is 2378 units, a diagonal
+# 3363 (3363/2378 is sqrt(2) to 4.4e-8, from above, so values never undercut the exact field).
+# Integers below 2**24 (7,055 cells) add exactly, so the many orders in which the levels can
+# sum one path all give the same value; in plain float32 they differed by an ulp, and those
+# ulps kept "improving" for 18 more rounds after the field had converged (measured on HouseExpo).
+_LINE_UNITS = (2378, 3363)
+
+
+def _shift(array: jax.Array, row_offset: int, col_offset: int, fill) -> jax.Array:
+    """``out[i, j] = array[i - row_offset, j - col_offset]``, ``fill`` where that is off the grid;
+    trailing (batch) axes untouched. A pad with negative padding: one op, no concatenation."""
+    config = [(row_offset, -row_offset, 0), (col_offset, -col_offset, 0)] + [(0, 0, 0)] * (array.ndim - 2)
+    return lax.pad(array, jnp.asarray(fill, array.dtype), config)
+
+
+def _line_levels(shape, family) -> int:
+    """Doubling levels of a line family: after L levels a cell has seen every cell less than
+    2**L away along its line, so L levels cover whole lines once 2**L >= their length (rows
+    W, columns H, diagonals the smaller of the two)."""
+    height, width = shape[:2]
+    length = {(0, 1): width, (1, 0): height}.get(tuple(family), min(height, width))
+    return (length - 1).bit_length()
+
+
+def _line_steps_allowed(free: jax.Array, family) -> jax.Array:
+    """bool[H, W]: the step along ``family`` from ``(i - a, j - b)`` into ``(i, j)`` is allowed:
+    both cells are free and, for a diagonal, both orthogonal cells beside it too (the
+    no-corner-cutting rule of ``_diagonal_costs``). Off the grid nothing is free."""
+    row_step, col_step = family
+    allowed = free & _shift(free, row_step, col_step, False)
+    if row_step and col_step:
+        allowed = allowed & _shift(free, row_step, 0, False) & _shift(free, 0, col_step, False)
+    return allowed
+
+
+def _shift_traced(array: jax.Array, row_offset, col_offset, fill, family) -> jax.Array:
+    """``_shift`` by traced offsets along the axes the line ``family`` moves on: a gather with
+    clipped indices, masked off the grid, which XLA fuses into the elementwise pass that reads
+    it. In the batch-minor layout (the CPU default) padding by the largest span and slicing
+    materialised 2-5x copies of the grid (1.4-1.7x slower, measured) and a roll was 1.8-2.5x
+    slower; in vmap's layout on CPU the roll was the fastest (2.2x): to compare on the GPU."""
+    height, width = array.shape[:2]
+    ones = (1,) * (array.ndim - 2)
+    inside = jnp.ones((1, 1) + ones, bool)
+    if family[0]:
+        rows = jnp.arange(height) - row_offset
+        inside = inside & ((rows >= 0) & (rows < height)).reshape((height, 1) + ones)
+        array = jnp.take(array, jnp.clip(rows, 0, height - 1), axis=0)
+    if family[1]:
+        cols = jnp.arange(width) - col_offset
+        inside = inside & ((cols >= 0) & (cols < width)).reshape((1, width) + ones)
+        array = jnp.take(array, jnp.clip(cols, 0, width - 1), axis=1)
+    return jnp.where(inside, array, jnp.asarray(fill, array.dtype))
+
+
+def _line_relax(units: jax.Array, allowed: jax.Array, family) -> jax.Array:
+    """Both directions of every line of one family at once: the exact 1-D transform
+    ``x_j = min_k (x_k + c |j - k|)`` over the cells k joined to j by allowed steps along the
+    line (c: 2378 or 3363 units), in ``_line_levels`` levels.
+
+    Level k takes ``min(x_j, x_{j -+ 2**k} + c 2**k)`` where those 2**k steps are all allowed.
+    After it, x_j covers every k with |j - k| < 2**(k+1): the cells 2**k or more away come
+    exactly through the neighbour 2**k toward them, the nearer ones were covered before (a
+    detour a shifted value may carry is a real, longer path). Doubling both directions into
+    one array needs no separate forward and backward scans. ``allowed`` doubles alongside:
+    2**(k+1) steps are allowed when both halves of 2**k are, and steps are symmetric, so the
+    test of the span ahead is the flag of the cell 2**k ahead.
+
+    The levels are a fori_loop (traced shifts): written out with static shifts, XLA fused
+    every level into the next one's three reads of it and recomputed levels (70x slower on
+    CPU, measured; optimization barriers did not stop it).
+    """
+    row_step, col_step = family
+    levels = _line_levels(units.shape, family)
+    unit = jnp.float32(_LINE_UNITS[1] if row_step and col_step else _LINE_UNITS[0])
+
+    def level(index, carry):
+        values, allowed_span = carry
+        span = jnp.left_shift(jnp.int32(1), index)
+        step = unit * span.astype(jnp.float32)  # an integer below 2**24: exact
+
+        def shifted(array, sign, fill):
+            return _shift_traced(array, sign * row_step * span, sign * col_step * span, fill, family)
+
+        from_behind = jnp.where(allowed_span, shifted(values, 1, INF) + step, INF)
+        from_ahead = jnp.where(shifted(allowed_span, -1, False), shifted(values, -1, INF) + step, INF)
+        values = jnp.minimum(values, jnp.minimum(from_behind, from_ahead))
+        return values, allowed_span & shifted(allowed_span, 1, False)
+
+    units, _ = lax.fori_loop(0, levels, level, (units, allowed))
+    return units
+
+
+def _lines_round(units: jax.Array, free: jax.Array) -> jax.Array:
+    """One round of the "lines" method (units of _LINE_UNITS): the line transform of each
+    family in turn. Non-free cells keep their +inf (no allowed step enters or leaves them).
+    The allowed steps are recomputed each round: cheap boolean work in the same passes, and
+    nothing extra to keep between the planner's calls."""
+    for family in _LINE_FAMILIES:
+        units = _line_relax(units, _line_steps_allowed(free, family), family)
+    return units
+
+
+def _cells_to_line_units(distance_cells: jax.Array) -> jax.Array:
+    """Cells to _LINE_UNITS, rounded to whole units: a value that came out of
+    ``_line_units_to_cells`` gets its integer back exactly (checked for every integer below
+    4.87 M units, 2,048 cells, 164 m at 8 cm), so the anytime planner's field, kept in cells
+    between calls, does not drift by an ulp per call. Beyond that a value can move by a unit
+    (4e-4 cells) per call."""
+    return jnp.round(distance_cells * jnp.float32(_LINE_UNITS[0]))
+
+
+def _line_units_to_cells(units: jax.Array) -> jax.Array:
+    return units / jnp.float32(_LINE_UNITS[0])
+
+
+def _distance_cells_lines(free: jax.Array, sources: jax.Array) -> jax.Array:
+    """Line rounds until a whole round changes nothing."""
+    max_rounds = free.shape[0] * free.shape[1]
+
+    def condition(carry):
+        _, changed, iteration = carry
+        return changed & (iteration < max_rounds)
+
+    def body(carry):
+        units, _, iteration = carry
+        relaxed = _lines_round(units, free)
+        return relaxed, jnp.any(relaxed < units), iteration + 1
+
+    start = _initial_distance(free, sources)  # 0 and +inf: the same in cells and in units
+    units, _, _ = lax.while_loop(condition, body, (start, jnp.bool_(True), jnp.int32(0)))
+    return _line_units_to_cells(units)
+
+
 def _batch_minor(kernel):
     """``kernel`` (grids [H, W] -> grid [H, W]) that, under ``jax.vmap``, runs once on
     [H, W, batch] arrays instead of being batched with the batch as the major axis.
@@ -189,7 +329,7 @@ def _batch_minor(kernel):
     return wrapped
 
 
-_DISTANCE_KERNELS = {"jacobi": _distance_cells_jacobi, "sweep": _distance_cells_sweep}
+_DISTANCE_KERNELS = {"jacobi": _distance_cells_jacobi, "sweep": _distance_cells_sweep, "lines": _distance_cells_lines}
 _DISTANCE_KERNELS_BATCH_MINOR = {name: _batch_minor(kernel) for name, kernel in _DISTANCE_KERNELS.items()}
 DISTANCE_METHODS = tuple(_DISTANCE_KERNELS)
 
@@ -202,8 +342,9 @@ def _check_free_and_sources(free, sources, name: str = "sources") -> None:
 
 
 def _full_grid_batch_minor(batch_minor) -> bool:
-    """None picks by measurement: the batch-minor sweeps win on CPU (1.1-1.4x on 2 cores),
-    vmap's batch-major layout wins on GPU (H100, 250 x 250 at 1024 envs: 1.4x)."""
+    """None picks by measurement: the batch-minor sweeps win on CPU (1.1-1.4x on 2 cores; lines
+    1.4-3.4x), vmap's batch-major layout wins on GPU (H100, 250 x 250 at 1024 envs: 1.4x; lines
+    not yet measured there)."""
     if batch_minor is None:
         return jax.default_backend() == "cpu"
     return bool(batch_minor)
@@ -215,8 +356,10 @@ def distance_field(free, sources, cell_size, *, method: str = "sweep", batch_min
     free: bool[H, W], True where the agent may stand. sources: bool[H, W]; sources on non-free
     cells are ignored. cell_size: metres per cell. method (static): one of DISTANCE_METHODS,
     "sweep" (directional Gauss-Seidel sweeps until a round changes nothing; the fastest on CPU
-    and on GPU at large batches) or "jacobi" (synchronous relaxations until nothing changes).
-    Both converge to the same Bellman fixed point: the Dijkstra distances.
+    and on GPU at large batches), "jacobi" (synchronous relaxations until nothing changes) or
+    "lines" (rounds of exact transforms along rows, columns and both diagonals, each of log
+    depth: no loop over rows, for latency-bound GPU batches; 1-2 more rounds than "sweep").
+    All converge to the same Bellman fixed point: the Dijkstra distances.
     batch_minor (static): under vmap, run the kernel on [H, W, batch] arrays (True), or let
     vmap batch it (False); None picks the faster for the backend. Same result either way.
     Under vmap the loops run until every environment has converged.
@@ -242,13 +385,18 @@ def initial_cells(free, sources) -> jax.Array:
     return _initial_distance(free, sources)
 
 
-RELAX_METHODS = ("sweep", "jacobi")
+RELAX_METHODS = ("sweep", "jacobi", "lines")
 
 
 def _relax_rounds(distance, free, rounds: int, method: str):
     if method == "jacobi":
         diagonal_costs = _diagonal_costs(free)
         return lax.fori_loop(0, rounds, lambda _, value: _jacobi_relax(value, free, diagonal_costs), distance)
+    if method == "lines":
+        if rounds == 0:  # no round: no rounding to units either
+            return distance
+        units = lax.fori_loop(0, rounds, lambda _, value: _lines_round(value, free), _cells_to_line_units(distance))
+        return _line_units_to_cells(units)
     diagonal_costs = _diagonal_costs(free)
     diagonal_costs_transposed = {offset: _transpose_grid(cost) for offset, cost in diagonal_costs.items()}
     free_transposed = _transpose_grid(free)
@@ -266,11 +414,15 @@ def relax_cells(
     """``rounds`` (static) more relaxation rounds of a wavefront in cells, float32[H, W].
 
     method "sweep": a round is the four directional Gauss-Seidel sweeps of ``distance_field``
-    (2-5 rounds converge on 128-250 cell HouseExpo plans); "jacobi": a round is one
-    synchronous relaxation (it moves the front by one cell). Every value stays the length of
-    a real path as long as ``free`` does not lose cells between calls, and enough rounds
-    reach the exact field of ``distance_field``; restart from ``initial_cells`` when the map
-    changes. Non-free cells are set to +inf.
+    (2-5 rounds converge on 128-250 cell HouseExpo plans; a sequential loop over the rows and
+    columns, ~2 (H + W) steps); "jacobi": a round is one synchronous relaxation (it moves the
+    front by one cell); "lines": a round is the exact 1-D transform along every diagonal,
+    anti-diagonal, row and column in turn, each in ceil(log2(length)) doubling steps (36 for
+    387 x 461; on the HouseExpo plans at most 7 rounds reach the exact field, "sweep" at most 4).
+    Every value stays the length of a real path as long as ``free`` does not lose cells
+    between calls, and enough rounds reach the exact field of ``distance_field``; restart from
+    ``initial_cells`` when the map changes. Non-free cells are set to +inf. "lines" rounds its
+    input to whole units of 1/2378 cell (values it returned come back exactly up to 2,048 cells).
     """
     if method not in RELAX_METHODS:
         raise ValueError(f"method must be one of {RELAX_METHODS}, got {method!r}")

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from scipy.sparse.csgraph import dijkstra
 
 from jaxcam import geodesic
-from jaxcam.config import CoreConfig
+from jaxcam.config import AgentConfig, CoreConfig
 
 CELL = 0.08
 _STEPS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
@@ -82,6 +82,11 @@ def jitted_field(method):
 
 
 @functools.cache
+def jitted_relax(method, rounds):
+    return jax.jit(lambda distance, free: geodesic.relax_cells(distance, free, rounds, method=method))
+
+
+@functools.cache
 def jitted_window(method, radius_cells):
     return jax.jit(lambda free, cell: geodesic.bounded_distance_field(free, cell, radius_cells, CELL, method=method))
 
@@ -113,7 +118,7 @@ def test_distance_field_on_a_maze_needing_many_sweeps(method):
 def test_relax_cells_bounds_from_above_then_converges(method):
     free, sources = random_grid(11, (16, 16), 0.3, 2)
     truth = reference_distance(free, sources, 1.0)
-    relax = jax.jit(lambda d, f: geodesic.relax_cells(d, f, 1, method=method))
+    relax = jitted_relax(method, 1)
     current = np.asarray(geodesic.initial_cells(free, sources))
     for _ in range(16 * 16):
         following = np.asarray(relax(current, free))
@@ -124,6 +129,62 @@ def test_relax_cells_bounds_from_above_then_converges(method):
             break
         current = following
     assert_matches(current * CELL, truth * CELL)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 2), (2, 1), (8, 9), (17, 16), (33, 5), (5, 33)])
+def test_one_lines_round_is_exact_in_open_space(shape):
+    # Without obstacles a geodesic is one diagonal run plus one straight run, which one round
+    # (diagonals, anti-diagonals, rows, columns) finds: this checks that the doubling levels
+    # span whole lines, at lengths just past powers of two and on non-square grids.
+    free = np.ones(shape, bool)
+    rng = np.random.default_rng(sum(shape))
+    for _ in range(3):
+        sources = np.zeros(shape, bool)
+        sources[rng.integers(shape[0]), rng.integers(shape[1])] = True
+        relaxed = jitted_relax("lines", 1)(geodesic.initial_cells(free, sources), free)
+        assert_matches(np.asarray(relaxed) * CELL, reference_distance(free, sources))
+
+
+def test_lines_follow_a_diagonal_band_to_the_border():
+    # A band two cells wide along the main diagonal: every diagonal step keeps both orthogonal
+    # cells free, so one round (its diagonal family) reaches the far corner at 39 sqrt(2);
+    # the cells beside the diagonal need a second round (diagonal, then one straight step).
+    size = 40
+    rows, cols = np.indices((size, size))
+    free = np.abs(rows - cols) <= 1
+    sources = np.zeros_like(free)
+    sources[0, 0] = True
+    truth = reference_distance(free, sources, 1.0)
+    once = np.asarray(jitted_relax("lines", 1)(geodesic.initial_cells(free, sources), free))
+    np.testing.assert_allclose(np.diag(once), np.diag(truth), rtol=1e-6)
+    twice = np.asarray(jitted_relax("lines", 2)(geodesic.initial_cells(free, sources), free))
+    assert_matches(twice * CELL, truth * CELL)
+    # The same band along the anti-diagonal, whose corners are the other pair of cells.
+    mirrored = free[:, ::-1]
+    flipped = np.asarray(jitted_relax("lines", 2)(geodesic.initial_cells(mirrored, sources[:, ::-1]), mirrored))
+    np.testing.assert_array_equal(flipped, twice[:, ::-1])
+
+
+@pytest.mark.parametrize("method", geodesic.RELAX_METHODS)
+def test_relax_cells_many_rounds_in_one_call_reach_the_field(method):
+    free = np.ones((21, 21), bool)
+    for wall, row in enumerate(range(3, 21, 4)):
+        free[row, :] = False
+        free[row, 1 if wall % 2 else -2] = True
+    sources = np.zeros_like(free)
+    sources[0, 0] = sources[20, 20] = True
+    rounds = {"jacobi": 100, "sweep": 8, "lines": 8}[method]  # 51, 4 and 4 suffice
+    relaxed = jitted_relax(method, rounds)(geodesic.initial_cells(free, sources), free)
+    assert_matches(np.asarray(relaxed) * CELL, reference_distance(free, sources))
+    # A converged field, handed back in cells as the planner keeps it, stays bit for bit.
+    np.testing.assert_array_equal(np.asarray(jitted_relax(method, 1)(relaxed, free)), np.asarray(relaxed))
+
+
+def test_agent_config_checks_the_relaxation_method():
+    for method in geodesic.RELAX_METHODS:
+        AgentConfig(relaxation_method=method).validate()
+    with pytest.raises(ValueError, match="relaxation_method"):
+        AgentConfig(relaxation_method="dijkstra").validate()
 
 
 def test_distance_field_ignores_sources_on_obstacles_and_marks_unreachable():
@@ -462,11 +523,12 @@ def test_each_entry_point_traces_once():
         (maps[1], jnp.array([5, 4])),
     )
     assert_traces_once(lambda m: geodesic.built_map_free(m, 0.1, CELL), (maps[0],), (maps[1],))
-    assert_traces_once(
-        lambda d, f: geodesic.relax_cells(d, f, 2),
-        (geodesic.initial_cells(free, sources), free),
-        (geodesic.initial_cells(other_free, other_sources), other_free),
-    )
+    for method in geodesic.RELAX_METHODS:
+        assert_traces_once(
+            lambda d, f, method=method: geodesic.relax_cells(d, f, 2, method=method),
+            (geodesic.initial_cells(free, sources), free),
+            (geodesic.initial_cells(other_free, other_sources), other_free),
+        )
     distance = geodesic.distance_field(free, sources, CELL)
     assert_traces_once(
         lambda d, p, h: geodesic.navigation_action(d, p, h, config),
@@ -504,7 +566,7 @@ def test_vmap_equals_loop():
 
     # batch_minor=True (the CPU default of the full-grid kernels) replaces vmap's batching by a
     # batch-minor kernel: check both layouts (the methods share the layout code).
-    layouts = [("sweep", True), ("sweep", False), ("jacobi", True)]
+    layouts = [("sweep", True), ("sweep", False), ("jacobi", True), ("lines", True), ("lines", False)]
     for method, minor in layouts:
         compare(
             lambda f, s, method=method, minor=minor: geodesic.distance_field(
@@ -530,7 +592,12 @@ def test_vmap_equals_loop():
         np.testing.assert_array_equal(shared[index], single(sources[index]))
     compare(lambda m: geodesic.built_map_free(m, 0.1, CELL), global_maps)
     starts = jax.vmap(geodesic.initial_cells)(free, sources)
-    compare(lambda d, f: geodesic.relax_cells(d, f, 2, batch_minor=True), starts, free)
+    for method, minor in [("sweep", True), ("lines", True), ("lines", False)]:
+        compare(
+            lambda d, f, method=method, minor=minor: geodesic.relax_cells(d, f, 2, method=method, batch_minor=minor),
+            starts,
+            free,
+        )
     distances = jax.vmap(lambda f, s: geodesic.distance_field(f, s, CELL))(free, sources)
     compare(lambda d, p, h: geodesic.navigation_action(d, p, h, config), distances, positions, headings)
     compare(lambda d, c: geodesic.descent_target(d, c, 3, CELL), distances, cells)
