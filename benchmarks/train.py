@@ -57,7 +57,8 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
     memory = device_memory_bytes()
     grid = "x".join(str(n) for n in setup.env_params.scenes.shape) + f" {config.family}/{config.split}"
     epochs = "unrolled" if trainer.unroll_epochs else "scanned"
-    writer.add(benchmark="train_update", variant=f"{config.agent}, {config.num_steps}-step rollouts, epochs {epochs}",
+    variant = f"{config.agent} ({config.relaxation_method}), {config.num_steps}-step rollouts, epochs {epochs}"
+    writer.add(benchmark="train_update", variant=variant,
                num_envs=config.num_envs, devices=devices, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, compile_seconds=compile_seconds,
                rollout_share=min(1.0, rollout_seconds / seconds) if devices == 1 else None,
@@ -77,6 +78,8 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=2, help="timed chunks after the compiling one")
     parser.add_argument("--unroll", choices=["auto", "yes", "no", "both"], default="auto",
                         help="PPO epochs unrolled or scanned (auto: unrolled on the CPU); both: measure each")
+    parser.add_argument("--relaxation-methods", nargs="+", default=[TrainConfig.relaxation_method],
+                        help="planner wavefront relaxations to measure (sweep, lines)")
     parser.add_argument("--devices", type=int, nargs="+", default=[1],
                         help="device counts to measure; batches are then envs per device (default 1)")
     parser.add_argument("--num-train-episodes", type=int, default=32,
@@ -85,7 +88,8 @@ def main(argv=None):
     writer = ResultWriter("train", COLUMNS)
     writer.header()
     unroll_choices = {"auto": [None], "yes": [True], "no": [False], "both": [True, False]}[arguments.unroll]
-    for per_device, unroll in ((n, u) for n in arguments.batches for u in unroll_choices):
+    combinations = [(n, u, m) for n in arguments.batches for u in unroll_choices for m in arguments.relaxation_methods]
+    for per_device, unroll, method in combinations:
         single_device_rate = None
         for devices in arguments.devices:
             num_envs = per_device * devices
@@ -95,7 +99,8 @@ def main(argv=None):
                 num_envs=num_envs, num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
                 total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
                 log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
-                num_minibatches=min(TrainConfig.num_minibatches, num_envs), unroll_epochs=unroll, devices=devices)
+                num_minibatches=min(TrainConfig.num_minibatches, num_envs), unroll_epochs=unroll, devices=devices,
+                relaxation_method=method)
             rate = bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats,
                          single_device_rate)
             if devices == 1:

@@ -33,7 +33,7 @@ from jaxcam import checkpoint, distributed, evaluate
 from jaxcam.agents import MAPPER_OF, Agent, PlannerCameraEnv
 from jaxcam.agents.learned import expo_camera
 from jaxcam.agents.networks import ExpoConfig, ExpoNetwork
-from jaxcam.config import _require
+from jaxcam.config import AgentConfig, _require
 from jaxcam.ppo import PPOConfig, make_trainer
 from jaxcam.registry import FAMILIES, make
 
@@ -91,6 +91,8 @@ class TrainConfig:
 
     hidden_size: int = _NETWORK.hidden_size
     """GRU width of the camera network."""
+    relaxation_method: str = AgentConfig().relaxation_method
+    """The planner's wavefront relaxation: sweep (fastest on CPU) or lines (log-depth, for GPUs)."""
     unroll_epochs: bool | None = None
     """Compile PPO's epochs x minibatches unrolled (default: on the CPU only; see jaxcam.ppo)."""
     no_map_input: bool = False
@@ -143,6 +145,11 @@ class TrainConfig:
                                    use_heuristic=not self.no_heuristic_input,
                                    use_navigation_action=not self.no_navigation_action_input)
 
+    def agent_config(self) -> AgentConfig:
+        agent_config = dataclasses.replace(AgentConfig(), relaxation_method=self.relaxation_method)
+        agent_config.validate()
+        return agent_config
+
     def reward_scales(self) -> dict:
         scales = {}
         if self.no_heuristic_reward:
@@ -168,6 +175,7 @@ class TrainConfig:
             _require(family in FAMILIES, f"unknown family {family!r} in --final-eval-families")
         self.ppo_config().validate()
         self.network_config().validate()
+        self.agent_config()
         return self
 
     def identity(self) -> dict:
@@ -211,7 +219,7 @@ def _build(config: TrainConfig) -> Setup:
                        num_goals=config.num_goals, mapper=MAPPER_OF[agent.navigation],
                        num_episodes=config.num_train_episodes, seed=config.seed, auto_reset=True, reward="camera",
                        progress=config.progress, **config.reward_scales())
-    wrapped = PlannerCameraEnv(env, agent.navigation)
+    wrapped = PlannerCameraEnv(env, agent.navigation, config.agent_config())
     network = ExpoNetwork(config.network_config())
     ppo = config.ppo_config()
     trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS, unroll_epochs=config.unroll_epochs)
@@ -469,7 +477,8 @@ def _periodic_evaluator(config: TrainConfig, setup: Setup):
     episode_set = evaluate.episode_set_for("houseexpo", "val", config.num_goals)
     episode_set = evaluate.episode_module.subset(episode_set, min(config.eval_episodes, episode_set.num_episodes))
     evaluator = evaluate.Evaluator(agent, "houseexpo", "val", episode_set, batch_size=config.eval_batch_size,
-                                   camera=expo_camera(setup.network), progress=False, mesh=setup.mesh)
+                                   agent_config=config.agent_config(), camera=expo_camera(setup.network),
+                                   progress=False, mesh=setup.mesh)
     return lambda params: evaluator((0,), camera_params=params)
 
 
@@ -484,7 +493,8 @@ def final_evaluation(config: TrainConfig, params, mesh=None) -> dict:
             episode_set = evaluate.episode_module.subset(episode_set, min(config.final_eval_episodes,
                                                                           episode_set.num_episodes))
         evaluator = evaluate.Evaluator(agent, family, "test", episode_set, batch_size=config.eval_batch_size,
-                                       camera=camera, progress=config.progress, mesh=mesh)
+                                       agent_config=config.agent_config(), camera=camera, progress=config.progress,
+                                       mesh=mesh)
         summary = evaluator(tuple(config.final_eval_seeds), camera_params=params)
         summary["checkpoint"] = config.out
         command = (f"python -m jaxcam.evaluate --agents {agent.name} --checkpoint {config.out} --family {family} "
