@@ -232,13 +232,27 @@ def _build(config: TrainConfig) -> Setup:
 
 
 def chunk_runner(setup: Setup):
-    """A jitted ``(runner_state, count) -> (runner_state, metrics[K])`` running ``count <= K`` updates.
+    """``(runner_state, count) -> (runner_state, metrics[count])``: ``count <= K`` PPO updates.
 
-    K is fixed (``updates_per_chunk``) so one compilation serves every chunk, the shorter last
-    one included; updates past ``count`` are skipped by a real branch (the predicate is not
-    batched) and their metrics rows are zeros that the caller drops.
+    On a GPU one jitted ``lax.scan`` of K (``updates_per_chunk``) updates serves every chunk,
+    the shorter last one included: updates past ``count`` are skipped by a real branch (the
+    predicate is not batched). On the CPU the updates are jitted one by one instead: XLA's CPU
+    backend runs the network's convolution gradients 5-25x slower inside a loop or a branch
+    than at the top level of a program (measured, NOTES.md), the same reason PPO unrolls its
+    epochs there.
     """
     trainer, size = setup.trainer, setup.updates_per_chunk
+    if trainer.unroll_epochs:
+        update = jax.jit(trainer.pure_update)
+
+        def run_one_by_one(runner_state, count):
+            rows = []
+            for _ in range(count):
+                runner_state, metrics = update(runner_state, setup.env_params)
+                rows.append(metrics)
+            return runner_state, jax.tree_util.tree_map(lambda *values: jnp.stack(values), *rows)
+
+        return run_one_by_one
 
     def run(runner_state, env_params, count):
         def update(state):
