@@ -18,10 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import shlex
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -29,6 +26,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from benchmarks.harness import commit, device_description
 from jaxcam.ppo import (
     MLPActorCritic,
     PPOConfig,
@@ -44,26 +42,6 @@ CARTPOLE_CONFIG = PPOConfig(num_envs=4, num_steps=128, total_frames=500_000, upd
 TARGET_RETURN = 475.0
 WINDOW = 10  # updates (5,120 frames) of finished training episodes averaged per point
 EVALUATION_ENVS = 32
-REPOSITORY = Path(__file__).resolve().parent.parent
-
-
-def commit() -> str:
-    """Short HEAD, marked '+dirty' when the PPO or this script differ from it; JAXCAM_COMMIT without git."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPOSITORY, capture_output=True,
-                              text=True, check=True).stdout.strip()
-        changed = subprocess.run(["git", "status", "--porcelain", "--", "jaxcam/ppo.py", "experiments/ppo_cartpole.py"],
-                                 cwd=REPOSITORY, capture_output=True, text=True).stdout.strip()
-        return head + ("+dirty" if changed else "")
-    except (OSError, subprocess.CalledProcessError):
-        return os.environ.get("JAXCAM_COMMIT", "unknown")
-
-
-def device_description() -> str:
-    device = jax.devices()[0]
-    if device.platform == "cpu":
-        return f"cpu ({os.cpu_count()} cores, {platform.processor() or platform.machine()})"
-    return f"{device.platform} ({device.device_kind})"
 
 
 def run_seed(compiled_train, env, env_params, network, seed: int) -> dict:

@@ -330,19 +330,24 @@ class _NoProgress:
     def update(self, count):
         pass
 
+    def set_postfix(self, **_):
+        pass
+
     def close(self):
         pass
 
 
-def progress_bar(total: int, enabled: bool, description: str, unit: str = "ep"):
-    """A tqdm bar on stderr, or an object with the same two methods that shows nothing."""
+def progress_bar(total: int, enabled: bool, description: str, unit: str = "ep", initial: int = 0,
+                 unit_scale: bool = False):
+    """A tqdm bar on stderr, or an object with the same methods (update, set_postfix, close)
+    that shows nothing."""
     if not enabled:
         return _NoProgress()
     import sys
 
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=description, unit=unit, file=sys.stderr)
+    return tqdm(total=total, initial=initial, desc=description, unit=unit, unit_scale=unit_scale, file=sys.stderr)
 
 
 def subset(episode_set: EpisodeSet, count: int) -> EpisodeSet:

@@ -77,23 +77,31 @@ def _initial_distance(free: jax.Array, sources: jax.Array) -> jax.Array:
     return jnp.where(free & sources, jnp.float32(0.0), jnp.float32(INF))
 
 
-def _distance_cells_jacobi(free: jax.Array, sources: jax.Array) -> jax.Array:
-    """Full-grid Jacobi wavefront until nothing changes (early exit)."""
-    diagonal_costs = _diagonal_costs(free)
-    max_iterations = free.shape[0] * free.shape[1]
+def _until_converged(relax_round, start: jax.Array) -> jax.Array:
+    """``relax_round`` applied until a whole round lowers no value (at most H * W rounds).
+
+    Every method's full-grid field is this loop around its own round; under vmap it runs until
+    every environment has converged."""
+    max_rounds = start.shape[0] * start.shape[1]
 
     def condition(carry):
         _, changed, iteration = carry
-        return changed & (iteration < max_iterations)
+        return changed & (iteration < max_rounds)
 
     def body(carry):
-        distance, _, iteration = carry
-        relaxed = _jacobi_relax(distance, free, diagonal_costs)
-        return relaxed, jnp.any(relaxed < distance), iteration + 1
+        value, _, iteration = carry
+        relaxed = relax_round(value)
+        return relaxed, jnp.any(relaxed < value), iteration + 1
 
-    start = _initial_distance(free, sources)
-    distance, _, _ = lax.while_loop(condition, body, (start, jnp.bool_(True), jnp.int32(0)))
-    return distance
+    value, _, _ = lax.while_loop(condition, body, (start, jnp.bool_(True), jnp.int32(0)))
+    return value
+
+
+def _distance_cells_jacobi(free: jax.Array, sources: jax.Array) -> jax.Array:
+    """Full-grid Jacobi wavefront until nothing changes (early exit)."""
+    diagonal_costs = _diagonal_costs(free)
+    return _until_converged(lambda distance: _jacobi_relax(distance, free, diagonal_costs),
+                            _initial_distance(free, sources))
 
 
 def _sweep(distance, free, cost_low, cost_high, reverse: bool):
@@ -150,20 +158,9 @@ def _distance_cells_sweep(free: jax.Array, sources: jax.Array) -> jax.Array:
     diagonal_costs = _diagonal_costs(free)
     diagonal_costs_transposed = {offset: _transpose_grid(cost) for offset, cost in diagonal_costs.items()}
     free_transposed = _transpose_grid(free)
-    max_rounds = free.shape[0] * free.shape[1]
-
-    def condition(carry):
-        _, changed, iteration = carry
-        return changed & (iteration < max_rounds)
-
-    def body(carry):
-        distance, _, iteration = carry
-        swept = _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed)
-        return swept, jnp.any(swept < distance), iteration + 1
-
-    start = _initial_distance(free, sources)
-    distance, _, _ = lax.while_loop(condition, body, (start, jnp.bool_(True), jnp.int32(0)))
-    return distance
+    return _until_converged(
+        lambda distance: _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed),
+        _initial_distance(free, sources))
 
 
 # The "lines" method. Its round relaxes the grid along straight lines of 4 families, given by
@@ -289,20 +286,8 @@ def _line_units_to_cells(units: jax.Array) -> jax.Array:
 
 def _distance_cells_lines(free: jax.Array, sources: jax.Array) -> jax.Array:
     """Line rounds until a whole round changes nothing."""
-    max_rounds = free.shape[0] * free.shape[1]
-
-    def condition(carry):
-        _, changed, iteration = carry
-        return changed & (iteration < max_rounds)
-
-    def body(carry):
-        units, _, iteration = carry
-        relaxed = _lines_round(units, free)
-        return relaxed, jnp.any(relaxed < units), iteration + 1
-
     start = _initial_distance(free, sources)  # 0 and +inf: the same in cells and in units
-    units, _, _ = lax.while_loop(condition, body, (start, jnp.bool_(True), jnp.int32(0)))
-    return _line_units_to_cells(units)
+    return _line_units_to_cells(_until_converged(lambda units: _lines_round(units, free), start))
 
 
 def _batch_minor(kernel):

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import checkpoint, distributed, evaluate
+from jaxcam import checkpoint, distributed, episodes, evaluate
 from jaxcam.agents import MAPPER_OF, Agent, PlannerCameraEnv
 from jaxcam.agents.learned import expo_camera
 from jaxcam.agents.networks import ExpoConfig, ExpoNetwork
@@ -39,7 +39,7 @@ from jaxcam.registry import FAMILIES, make
 
 _PPO = PPOConfig()
 _NETWORK = ExpoConfig()
-INFO_KEYS = ("success", "spl", "progress", "ppl", "motor_use")
+INFO_KEYS = evaluate.METRICS  # episode metrics of the step's info averaged per update
 EXIT_USER_ERROR = 2
 EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130
@@ -392,8 +392,7 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
         print(f"resuming {config.out} at update {int(runner_state.update_index)} "
               f"({int(runner_state.update_index) * ppo.batch_size:,} frames)", file=sys.stderr)
     else:
-        if run_dir.path.exists() and (run_dir.path / "metrics.jsonl").exists():
-            (run_dir.path / "metrics.jsonl").unlink()
+        (run_dir.path / "metrics.jsonl").unlink(missing_ok=True)
         runner_state = trainer.init(key)
         run_dir.write_config(config)
     if setup.mesh.devices.size > 1:
@@ -405,7 +404,8 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
     last_checkpoint = done_updates
     next_eval = (done_updates * ppo.batch_size // config.eval_every + 1) * config.eval_every if evaluator else None
     compile_seconds = None
-    bar = _progress(config.progress, ppo.num_updates * ppo.batch_size, done_updates * ppo.batch_size)
+    bar = episodes.progress_bar(ppo.num_updates * ppo.batch_size, config.progress, "training", unit="frame",
+                                initial=done_updates * ppo.batch_size, unit_scale=True)
     chunks = 0
     last_record: dict = {}
     try:
@@ -463,33 +463,15 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
     return summary
 
 
-def _progress(enabled: bool, total: int, initial: int):
-    if not enabled:
-        class Silent:
-            def update(self, _):
-                pass
-
-            def set_postfix(self, **_):
-                pass
-
-            def close(self):
-                pass
-
-        return Silent()
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, unit="frame", unit_scale=True, desc="training", file=sys.stderr)
-
-
 def _scores(summary: dict) -> dict:
-    return {name: summary[name] for name in ("success", "progress", "spl", "ppl", "motor_use")}
+    return {name: summary[name] for name in evaluate.METRICS}
 
 
 def _periodic_evaluator(config: TrainConfig, setup: Setup):
     """Val-set evaluation with the current weights, compiled once for the whole run."""
     agent = config.parsed_agent
     episode_set = evaluate.episode_set_for("houseexpo", "val", config.num_goals)
-    episode_set = evaluate.episode_module.subset(episode_set, min(config.eval_episodes, episode_set.num_episodes))
+    episode_set = episodes.subset(episode_set, min(config.eval_episodes, episode_set.num_episodes))
     evaluator = evaluate.Evaluator(agent, "houseexpo", "val", episode_set, batch_size=config.eval_batch_size,
                                    agent_config=config.agent_config(), camera=expo_camera(setup.network),
                                    progress=False, mesh=setup.mesh)
@@ -504,7 +486,7 @@ def final_evaluation(config: TrainConfig, params, mesh=None) -> dict:
     for family in config.final_eval_families:
         episode_set = evaluate.episode_set_for(family, "test", config.num_goals)
         if config.final_eval_episodes:
-            episode_set = evaluate.episode_module.subset(episode_set, min(config.final_eval_episodes,
+            episode_set = episodes.subset(episode_set, min(config.final_eval_episodes,
                                                                           episode_set.num_episodes))
         evaluator = evaluate.Evaluator(agent, family, "test", episode_set, batch_size=config.eval_batch_size,
                                        agent_config=config.agent_config(), camera=camera, progress=config.progress,

@@ -71,6 +71,17 @@ def record_episode(agent: Agent, family: str, split: str, episode_set, episode_i
     return episode
 
 
+def _saved(figure, path, dpi: int):
+    """Write ``figure`` to ``path`` (when given) and close it; the figure either way."""
+    if path is not None:
+        import matplotlib.pyplot as plt
+
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(path, dpi=dpi)
+        plt.close(figure)
+    return figure
+
+
 def _map_image(occupancy, global_map=None):
     """RGB float image: walls dark, known free light, unexplored grey (global map if given)."""
     image = np.where(occupancy[..., None], 0.15, 0.97) * np.ones(3)
@@ -113,11 +124,7 @@ def trajectory_figure(episode: dict, path=None, arrow_every: int = 8):
     axis.set_ylabel("y (m)")
     axis.legend(loc="lower right", fontsize=8)
     figure.tight_layout()
-    if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        figure.savefig(path, dpi=120)
-        plt.close(figure)
-    return figure
+    return _saved(figure, path, dpi=120)
 
 
 def episode_gif(episode: dict, path, every: int = 2, scale: int = 4) -> Path:
@@ -178,11 +185,7 @@ def curves_figure(summaries, path=None):
     figure.suptitle(f"{first['family']}/{first['split']}, {first['num_goals']}-ON, {first['num_episodes']} "
                     f"episodes x {len(first['seeds'])} seeds")
     figure.tight_layout()
-    if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        figure.savefig(path, dpi=110)
-        plt.close(figure)
-    return figure
+    return _saved(figure, path, dpi=110)
 
 
 def _read_metrics(run_dir: Path) -> tuple[list[dict], list[dict]]:
@@ -231,8 +234,4 @@ def learning_curves_figure(run_dirs, path=None, labels=None, smoothing: int = 5)
     axes[0].legend(fontsize=8)
     figure.suptitle("training curves (lines: episodes ending in training rollouts; dots: val evaluations)")
     figure.tight_layout()
-    if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        figure.savefig(path, dpi=110)
-        plt.close(figure)
-    return figure
+    return _saved(figure, path, dpi=110)

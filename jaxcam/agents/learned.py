@@ -13,7 +13,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from jaxcam import checkpoint, kinematics
+from jaxcam import checkpoint
 from jaxcam.agents.cameras import CameraPolicy
 from jaxcam.agents.networks import ExpoConfig, ExpoNetwork
 from jaxcam.config import MapConfig
@@ -48,7 +48,7 @@ def observation_template(batch_size: int = 1, map_config: MapConfig = MapConfig(
 def network_from_config(payload: dict) -> ExpoNetwork:
     fields = dict(payload)
     fields["map_channels"] = tuple(fields["map_channels"])
-    return ExpoNetwork(ExpoConfig(**fields).validate(), num_camera_actions=kinematics.NUM_CAMERA_ACTIONS)
+    return ExpoNetwork(ExpoConfig(**fields).validate())
 
 
 def parameter_template(network: ExpoNetwork):
