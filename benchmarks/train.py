@@ -57,7 +57,10 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
     memory = device_memory_bytes()
     grid = "x".join(str(n) for n in setup.env_params.scenes.shape) + f" {config.family}/{config.split}"
     epochs = "unrolled" if trainer.unroll_epochs else "scanned"
-    variant = f"{config.agent} ({config.relaxation_method}), {config.num_steps}-step rollouts, epochs {epochs}"
+    relaxation = config.relaxation_method
+    if relaxation == "sweep" and config.relaxation_unroll > 1:
+        relaxation += f" unroll={config.relaxation_unroll}"
+    variant = f"{config.agent} ({relaxation}), {config.num_steps}-step rollouts, epochs {epochs}"
     writer.add(benchmark="train_update", variant=variant,
                num_envs=config.num_envs, devices=devices, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, compile_seconds=compile_seconds,
@@ -80,6 +83,8 @@ def main(argv=None):
                         help="PPO epochs unrolled or scanned (auto: unrolled on the CPU); both: measure each")
     parser.add_argument("--relaxation-methods", nargs="+", default=[TrainConfig.relaxation_method],
                         help="planner wavefront relaxations to measure (sweep, lines)")
+    parser.add_argument("--relaxation-unroll", type=int, default=TrainConfig.relaxation_unroll,
+                        help="rows per loop iteration of the sweep relaxation (default 1)")
     parser.add_argument("--devices", type=int, nargs="+", default=[1],
                         help="device counts to measure; batches are then envs per device (default 1)")
     parser.add_argument("--num-train-episodes", type=int, default=32,
@@ -100,7 +105,7 @@ def main(argv=None):
                 total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
                 log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
                 num_minibatches=min(TrainConfig.num_minibatches, num_envs), unroll_epochs=unroll, devices=devices,
-                relaxation_method=method)
+                relaxation_method=method, relaxation_unroll=arguments.relaxation_unroll)
             rate = bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats,
                          single_device_rate)
             if devices == 1:

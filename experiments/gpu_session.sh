@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
-#     bash experiments/gpu_session.sh [STAGE...]        stages: bench benchtrain tables train (default: all)
+#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain tables train (default: all)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
 # come back from $OUT). The tables resume: agents already in experiments/results/table3_*.json are kept.
@@ -16,11 +16,11 @@ if ls .whl/*.whl >/dev/null 2>&1; then
     && export PYTHONPATH=.:/tmp/site
 fi
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT/pack/results" "$OUT/pack/experiments" "$OUT/pack/runs"
-STAGES=${*:-bench benchtrain tables train}
+STAGES=${*:-bench benchplanner benchtrain tables train}
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/pack/gpu.txt"
 python -c "import jax; print('jax', jax.__version__, jax.devices())" | tee -a "$OUT/pack/gpu.txt"
 pack() {
-  cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* "$OUT/pack/results/" 2>/dev/null
+  cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* "$OUT/pack/results/" 2>/dev/null
   cp experiments/results/table3_* "$OUT/pack/experiments/" 2>/dev/null
   for run in runs/*/; do
     [ -d "$run" ] || continue
@@ -38,12 +38,13 @@ for name in $STAGES; do
       stage "${BENCH_LIMIT:-100}" python -m benchmarks.core --batches 1024 4096 16384 --kernel-batch 4096 --steps 32 \
         --strides 1 2
       stage "${BENCH_LIMIT:-60}" python -m benchmarks.env --no-baseline --batches 1024 4096 16384 --steps 32 ;;
+    benchplanner)
+      # The planner's per-step wavefront round on the training bank: sweep (unrolled or not) vs lines.
+      stage "${BENCH_LIMIT:-150}" python -m benchmarks.planner --batches 128 512 2048 --unrolls 1 8 32 ;;
     benchtrain)
-      # Training frames/s: the planner's relaxation (sweep vs lines) and PPO's epochs scanned vs unrolled.
-      stage "${BENCH_LIMIT:-240}" python -m benchmarks.train --batches 128 1024 --relaxation-methods sweep lines \
-        --num-train-episodes 64
-      stage "${BENCH_LIMIT:-120}" python -m benchmarks.train --batches 128 --unroll yes --relaxation-methods lines \
-        --num-train-episodes 64 ;;
+      # Training frames/s against the envs; BENCHTRAIN_ARGS picks the planner's relaxation and PPO's epochs.
+      stage "${BENCH_LIMIT:-240}" python -m benchmarks.train --batches ${BENCHTRAIN_BATCHES:-128 1024} \
+        --num-train-episodes 64 ${BENCHTRAIN_ARGS:-} ;;
     tables)
       stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family houseexpo --resume \
         --out experiments/results/table3_houseexpo
@@ -56,7 +57,7 @@ for name in $STAGES; do
         stage "${TRAIN_LIMIT:-240}" python -m jaxcam.train --out "runs/$name" $options --no-progress ${TRAIN_ARGS:-}
         [ -f "runs/$name/policy.npz" ] && cp "runs/$name/policy.npz" "$OUT/$name-policy.npz"
       done ;;
-    *) echo "unknown stage $name (bench, benchtrain, tables, train)" ;;
+    *) echo "unknown stage $name (bench, benchplanner, benchtrain, tables, train)" ;;
   esac
 done
 rm -rf "$OUT/pack"; ls -l "$OUT"

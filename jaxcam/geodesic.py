@@ -104,13 +104,15 @@ def _distance_cells_jacobi(free: jax.Array, sources: jax.Array) -> jax.Array:
                             _initial_distance(free, sources))
 
 
-def _sweep(distance, free, cost_low, cost_high, reverse: bool):
+def _sweep(distance, free, cost_low, cost_high, reverse: bool, unroll: int = 1):
     """One Gauss-Seidel pass over the rows (axis 0) in order: each row takes the already
     updated previous row's three neighbours (straight: 1, diagonals: ``cost_low`` from column
     j-1 and ``cost_high`` from column j+1). Vectorised along the row; sequential over rows.
 
     A fori_loop updating the carried grid in place, not a scan stacking rows: under vmap the
     scan version copied the whole batch of grids on every row (measured 2-3x slower).
+    ``unroll`` rows per loop iteration: on a GPU each iteration pays a fixed launch and loop
+    cost that dwarfs a row's work, so unrolling trades compile time for latency.
     """
     height = distance.shape[0]
     padding = jnp.full((1,) + distance.shape[2:], INF, distance.dtype)
@@ -127,14 +129,14 @@ def _sweep(distance, free, cost_low, cost_high, reverse: bool):
         best = jnp.where(row(free, index), best, INF)
         return lax.dynamic_update_index_in_dim(grid, best, index, 0)
 
-    return lax.fori_loop(1, height, step, distance)
+    return lax.fori_loop(1, height, step, distance, unroll=unroll)
 
 
-def _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed):
+def _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed, unroll: int = 1):
     """Down, up, right, left: any path whose steps all advance along one of those directions
     (the free-space geodesics of every octant) is found by one round."""
-    distance = _sweep(distance, free, diagonal_costs[(-1, -1)], diagonal_costs[(-1, 1)], reverse=False)
-    distance = _sweep(distance, free, diagonal_costs[(1, -1)], diagonal_costs[(1, 1)], reverse=True)
+    distance = _sweep(distance, free, diagonal_costs[(-1, -1)], diagonal_costs[(-1, 1)], reverse=False, unroll=unroll)
+    distance = _sweep(distance, free, diagonal_costs[(1, -1)], diagonal_costs[(1, 1)], reverse=True, unroll=unroll)
     transposed = _transpose_grid(distance)
     transposed = _sweep(
         transposed,
@@ -142,6 +144,7 @@ def _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs
         diagonal_costs_transposed[(-1, -1)],
         diagonal_costs_transposed[(1, -1)],
         reverse=False,
+        unroll=unroll,
     )
     transposed = _sweep(
         transposed,
@@ -149,6 +152,7 @@ def _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs
         diagonal_costs_transposed[(-1, 1)],
         diagonal_costs_transposed[(1, 1)],
         reverse=True,
+        unroll=unroll,
     )
     return _transpose_grid(transposed)
 
@@ -373,7 +377,7 @@ def initial_cells(free, sources) -> jax.Array:
 RELAX_METHODS = ("sweep", "jacobi", "lines")
 
 
-def _relax_rounds(distance, free, rounds: int, method: str):
+def _relax_rounds(distance, free, rounds: int, method: str, unroll: int = 1):
     if method == "jacobi":
         diagonal_costs = _diagonal_costs(free)
         return lax.fori_loop(0, rounds, lambda _, value: _jacobi_relax(value, free, diagonal_costs), distance)
@@ -388,13 +392,13 @@ def _relax_rounds(distance, free, rounds: int, method: str):
     return lax.fori_loop(
         0,
         rounds,
-        lambda _, value: _sweep_round(value, free, free_transposed, diagonal_costs, diagonal_costs_transposed),
+        lambda _, value: _sweep_round(value, free, free_transposed, diagonal_costs, diagonal_costs_transposed, unroll),
         distance,
     )
 
 
 def relax_cells(
-    distance_cells, free, rounds: int, *, method: str = "sweep", batch_minor: bool | None = None
+    distance_cells, free, rounds: int, *, method: str = "sweep", batch_minor: bool | None = None, unroll: int = 1
 ) -> jax.Array:
     """``rounds`` (static) more relaxation rounds of a wavefront in cells, float32[H, W].
 
@@ -408,15 +412,18 @@ def relax_cells(
     between calls, and enough rounds reach the exact field of ``distance_field``; restart from
     ``initial_cells`` when the map changes. Non-free cells are set to +inf. "lines" rounds its
     input to whole units of 1/2378 cell (values it returned come back exactly up to 2,048 cells).
+    ``unroll``: rows per loop iteration of the sweep (same values; fewer, longer iterations).
     """
     if method not in RELAX_METHODS:
         raise ValueError(f"method must be one of {RELAX_METHODS}, got {method!r}")
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
         raise ValueError(f"rounds must be a static Python int >= 0, got {rounds!r}")
+    if isinstance(unroll, bool) or not isinstance(unroll, int) or unroll < 1:
+        raise ValueError(f"unroll must be a static Python int >= 1, got {unroll!r}")
     distance_cells = jnp.asarray(distance_cells, jnp.float32)
     free = jnp.asarray(free, dtype=bool)
     _check_free_and_sources(free, distance_cells, "distance_cells")
-    kernel = functools.partial(_relax_rounds, rounds=rounds, method=method)
+    kernel = functools.partial(_relax_rounds, rounds=rounds, method=method, unroll=unroll)
     kernel = _batch_minor(kernel) if _full_grid_batch_minor(batch_minor) else kernel
     return kernel(jnp.where(free, distance_cells, INF), free)
 

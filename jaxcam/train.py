@@ -93,6 +93,8 @@ class TrainConfig:
     """GRU width of the camera network."""
     relaxation_method: str = AgentConfig().relaxation_method
     """The planner's wavefront relaxation: sweep (fastest on CPU) or lines (log-depth, for GPUs)."""
+    relaxation_unroll: int = AgentConfig().relaxation_unroll
+    """Rows per loop iteration of the sweep relaxation (same paths; on a GPU, fewer loop round trips)."""
     unroll_epochs: bool | None = None
     """Compile PPO's epochs x minibatches unrolled (default: on the CPU only; see jaxcam.ppo)."""
     no_map_input: bool = False
@@ -146,7 +148,8 @@ class TrainConfig:
                                    use_navigation_action=not self.no_navigation_action_input)
 
     def agent_config(self) -> AgentConfig:
-        agent_config = dataclasses.replace(AgentConfig(), relaxation_method=self.relaxation_method)
+        agent_config = dataclasses.replace(AgentConfig(), relaxation_method=self.relaxation_method,
+                                           relaxation_unroll=self.relaxation_unroll)
         agent_config.validate()
         return agent_config
 

@@ -142,7 +142,7 @@ def plan(
     restart = restart | episode_start
     building = jnp.where(restart, geodesic.initial_cells(free, sources), planner_state.building)
     building = geodesic.relax_cells(building, free, agent_config.relaxations_per_step,
-                                    method=agent_config.relaxation_method)
+                                    method=agent_config.relaxation_method, unroll=agent_config.relaxation_unroll)
     following = jnp.where(episode_start, jnp.inf, planner_state.following)
     # Swap in the new field once its build is complete (the next step restarts it), or at
     # once when only the new one reaches the agent; swapping partial fields every step made

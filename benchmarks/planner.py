@@ -1,0 +1,88 @@
+"""The planner agents' per-step cost: one call of the fbe/occant planner on the training bank.
+
+Usage::
+
+    python -m benchmarks.planner                                        # CPU: 16 and 64 envs
+    python -m benchmarks.planner --batches 128 512 2048 --unrolls 1 8 32   # on a GPU
+
+The anytime planner (``jaxcam.agents.planners``) runs one wavefront relaxation round on the
+whole built map every step; on HouseExpo's training bank (387x461 cells padded) that round is
+what a camera-training rollout waits for. One row per (relaxation method, sweep unroll, envs):
+the wall time of a jitted, vmapped ``plan`` call on the states just after reset (the round's
+cost does not depend on the map's content). ``sweep`` is ~2 (H + W) sequential row updates per
+round, so on a GPU it is bound by the loop's per-iteration latency, which ``unroll`` (rows per
+iteration) attacks; ``lines`` is 4 x ceil(log2 length) full-grid passes. Appends to
+``benchmarks/results/planner.md`` and ``planner.jsonl``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled
+from jaxcam.agents import PlannerCameraEnv
+from jaxcam.agents.planners import MAPPER_OF, plan
+from jaxcam.config import AgentConfig
+from jaxcam.registry import make
+
+COLUMNS = ["benchmark", "variant", "num_envs", "grid", "steps_per_second", "us_per_env_step", "ms_per_call",
+           "compile_seconds", "device_memory_mb"]
+
+
+def bench(writer, navigation: str, env, params, num_envs: int, agent_config: AgentConfig, grid: str) -> float:
+    wrapped = PlannerCameraEnv(env, navigation, agent_config)
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+    _, state = jax.jit(jax.vmap(wrapped.reset, in_axes=(0, None)))(keys, params)
+
+    def one_env(planner_state, env_state):
+        occupancy = params.scenes.occupancy[params.episodes.scene_index[env_state.episode_index]]
+        return plan(navigation, planner_state, env_state.global_map, env_state.pose, env_state.episode_index,
+                    env_state.goal_index, jnp.bool_(False), jnp.bool_(False), jnp.bool_(False), params.episodes,
+                    occupancy, env.config.core, agent_config)
+
+    step = jax.jit(jax.vmap(one_env))
+    compile_seconds, seconds = time_compiled(step, (state.planner, state.env))
+    rate = num_envs / seconds
+    memory = device_memory_bytes()
+    variant = f"{navigation} {agent_config.relaxation_method}"
+    if agent_config.relaxation_method == "sweep":
+        variant += f" unroll={agent_config.relaxation_unroll}"
+    writer.add(benchmark="plan_step", variant=variant, num_envs=num_envs, grid=grid, steps_per_second=rate,
+               us_per_env_step=1e6 / rate, ms_per_call=1e3 * seconds, compile_seconds=compile_seconds,
+               device_memory_mb=None if memory is None else memory / 2**20)
+    return rate
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--navigation", default="occant", choices=["fbe", "occant"])
+    parser.add_argument("--family", default="houseexpo")
+    parser.add_argument("--split", default="train", help="scene split whose bank shape is measured (default train)")
+    parser.add_argument("--batches", type=int, nargs="+", default=[16, 64])
+    parser.add_argument("--methods", nargs="+", default=["sweep", "lines"], help="relaxation methods (sweep, lines)")
+    parser.add_argument("--unrolls", type=int, nargs="+", default=[1, 8],
+                        help="rows per loop iteration of the sweep (default 1 8)")
+    parser.add_argument("--num-episodes", type=int, default=16, help="episodes in the bank (the cost ignores it)")
+    arguments = parser.parse_args(argv)
+    writer = ResultWriter("planner", COLUMNS)
+    writer.header()
+    env, params = make(family=arguments.family, split=arguments.split, num_episodes=arguments.num_episodes,
+                       mapper=MAPPER_OF[arguments.navigation], reward="camera")
+    grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
+    variants = [dataclasses.replace(AgentConfig(), relaxation_method=method, relaxation_unroll=unroll)
+                for method in arguments.methods
+                for unroll in (arguments.unrolls if method == "sweep" else [1])]
+    for num_envs in arguments.batches:
+        for agent_config in variants:
+            agent_config.validate()
+            bench(writer, arguments.navigation, env, params, num_envs, agent_config, grid)
+    markdown, _ = writer.write()
+    print(f"written to {markdown}")
+
+
+if __name__ == "__main__":
+    main()
