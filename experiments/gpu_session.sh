@@ -40,7 +40,7 @@ for name in $STAGES; do
       stage "${BENCH_LIMIT:-60}" python -m benchmarks.env --no-baseline --batches 1024 4096 16384 --steps 32 ;;
     benchplanner)
       # The planner's per-step wavefront round on the training bank: sweep (unrolled or not) vs lines.
-      stage "${BENCH_LIMIT:-150}" python -m benchmarks.planner --batches 128 512 2048 --unrolls 1 8 32 ;;
+      stage "${BENCH_LIMIT:-150}" python -m benchmarks.planner --batches ${PLANNER_BATCHES:-128 512 2048} --unrolls 1 8 32 ;;
     benchtrain)
       # Training frames/s against the envs; BENCHTRAIN_ARGS picks the planner's relaxation and PPO's epochs.
       stage "${BENCH_LIMIT:-240}" python -m benchmarks.train --batches ${BENCHTRAIN_BATCHES:-128 1024} \
@@ -51,6 +51,11 @@ for name in $STAGES; do
       stage "${TRANSFER_LIMIT:-110}" python -m experiments.planner_table --family transfer --resume \
         --out experiments/results/table3_transfer ;;
     train)
+      # TRAIN_ARGS=fastest: the planner relaxation that benchplanner just measured fastest at --num-envs 128.
+      if [ "${TRAIN_ARGS:-}" = fastest ]; then
+        TRAIN_ARGS=$(python -m experiments.fastest_planner --num-envs 128) || TRAIN_ARGS=""
+        echo "training with the fastest planner: $TRAIN_ARGS" | tee -a "$OUT/pack/log.txt"
+      fi
       for name in ${TRAIN_RUNS:-expo-occant expo-fbe}; do
         options=$(awk -v name="$name" '$1 == name { $1 = ""; print }' experiments/expo_runs.txt)
         [ -n "$options" ] || { echo "no run $name in experiments/expo_runs.txt"; continue; }

@@ -79,7 +79,9 @@ def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
 
     ``camera`` is a ``CameraPolicy`` (rule-based or learned). Each env plays one episode
     for ``num_steps`` steps; metrics are taken on the step its episode ended, and the curves
-    hold each env's values frozen after that step.
+    hold each env's values frozen after that step. ``camera_return`` is the episode's sum of
+    the camera reward (SPEC 7, Eq. 1): what a learned camera maximises, so rule-based and
+    learned cameras can be compared on the objective as well as on SPL.
     """
     init_camera, act = camera.init, camera.act
 
@@ -88,24 +90,27 @@ def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
         observation, state = wrapped.reset_to_episode(reset_key, params, episode_index)
         zero = jnp.zeros((), jnp.float32)
         record = {name: zero for name in METRICS} | {"episode_length": jnp.zeros((), jnp.int32)}
-        carry = (observation, state, init_camera(), jnp.bool_(False), record, state.env.explored_area,
+        camera_return = zero
+        carry = (observation, state, init_camera(), jnp.bool_(False), record, camera_return, state.env.explored_area,
                  jnp.all(state.env.goals_seen))
 
         def body(carry, step_key):
-            observation, state, camera_state, done, record, area, all_seen = carry
+            observation, state, camera_state, done, record, camera_return, area, all_seen = carry
             camera_key, env_key = jax.random.split(step_key)
             action, camera_state = act(camera_params, observation, camera_state, camera_key)
-            observation, state, _, terminated, truncated, info = wrapped.step(env_key, state, action, params)
+            observation, state, reward, terminated, truncated, info = wrapped.step(env_key, state, action, params)
+            camera_return = camera_return + jnp.where(done, 0.0, reward)
             ends_now = (terminated | truncated) & ~done
             record = {name: jnp.where(ends_now, info[name].astype(value.dtype), value)
                       for name, value in record.items()}
             area = jnp.where(done, area, info["explored_area"])
             all_seen = jnp.where(done, all_seen, info["all_goals_seen"] | info["all_goals_seen_at_end"])
             done = done | terminated | truncated
-            return (observation, state, camera_state, done, record, area, all_seen), (area, all_seen)
+            return (observation, state, camera_state, done, record, camera_return, area, all_seen), (area, all_seen)
 
         carry, (area_curve, seen_curve) = jax.lax.scan(body, carry, jax.random.split(run_key, num_steps))
-        return carry[4], {"explored_area": area_curve, "all_goals_seen": seen_curve}
+        record = carry[4] | {"camera_return": carry[5]}
+        return record, {"explored_area": area_curve, "all_goals_seen": seen_curve}
 
     return jax.jit(jax.vmap(one_episode, in_axes=(None, 0, 0, None)))
 
@@ -174,6 +179,8 @@ def summarise(name, family, split, episode_set, seeds, num_steps, records, curve
         per_seed = record[metric].mean(axis=1) * 100.0
         summary[metric] = float(per_seed.mean())
         summary[f"{metric}_std"] = float(per_seed.std())
+    per_seed_return = record["camera_return"].mean(axis=1)
+    summary["camera_return"], summary["camera_return_std"] = float(per_seed_return.mean()), float(per_seed_return.std())
     # Success within a budget of b steps = success by step b (episodes end on success).
     steps = np.arange(1, num_steps + 1)
     finished_by = (record["success"][..., None] > 0) & (record["episode_length"][..., None] <= steps)
@@ -201,10 +208,12 @@ def one_line(summary: dict) -> str:
 
 
 def markdown_table(summaries) -> str:
-    lines = ["| agent | SPL | PPL | Success | Progress | motor use |", "|---|---|---|---|---|---|"]
+    lines = ["| agent | SPL | PPL | Success | Progress | motor use | camera return |", "|---|---|---|---|---|---|---|"]
     for s in summaries:
         cells = [f"{s[name]:.1f} ± {s[name + '_std']:.1f}" for name in ("spl", "ppl", "success", "progress",
                                                                           "motor_use")]
+        # Rows made before the camera return was recorded have none.
+        cells.append(f"{s['camera_return']:.1f} ± {s['camera_return_std']:.1f}" if "camera_return" in s else "-")
         lines.append(f"| {s['agent']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

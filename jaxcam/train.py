@@ -467,7 +467,7 @@ def train(config: TrainConfig, interrupt_after_chunks: int | None = None) -> dic
 
 
 def _scores(summary: dict) -> dict:
-    return {name: summary[name] for name in evaluate.METRICS}
+    return {name: summary[name] for name in (*evaluate.METRICS, "camera_return")}
 
 
 def _periodic_evaluator(config: TrainConfig, setup: Setup):

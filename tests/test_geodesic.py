@@ -180,11 +180,25 @@ def test_relax_cells_many_rounds_in_one_call_reach_the_field(method):
     np.testing.assert_array_equal(np.asarray(jitted_relax(method, 1)(relaxed, free)), np.asarray(relaxed))
 
 
+@pytest.mark.parametrize("unroll", [2, 5, 64])
+def test_unrolled_sweep_gives_the_same_values(unroll):
+    # Unrolling only regroups the row updates; 5 does not divide the 15 rows, 64 exceeds them.
+    free, sources = random_grid(7, (16, 13), 0.3, 2)
+    start = geodesic.initial_cells(free, sources)
+    plain = jax.jit(lambda d, f: geodesic.relax_cells(d, f, 1))(start, free)
+    unrolled = jax.jit(lambda d, f: geodesic.relax_cells(d, f, 1, unroll=unroll))(start, free)
+    np.testing.assert_array_equal(np.asarray(unrolled), np.asarray(plain))
+    with pytest.raises(ValueError, match="unroll"):
+        geodesic.relax_cells(start, free, 1, unroll=0)
+
+
 def test_agent_config_checks_the_relaxation_method():
     for method in geodesic.RELAX_METHODS:
         AgentConfig(relaxation_method=method).validate()
     with pytest.raises(ValueError, match="relaxation_method"):
         AgentConfig(relaxation_method="dijkstra").validate()
+    with pytest.raises(ValueError, match="relaxation_unroll"):
+        AgentConfig(relaxation_unroll=0).validate()
 
 
 def test_distance_field_ignores_sources_on_obstacles_and_marks_unreachable():
