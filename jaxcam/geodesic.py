@@ -111,25 +111,45 @@ def _sweep(distance, free, cost_low, cost_high, reverse: bool, unroll: int = 1):
 
     A fori_loop updating the carried grid in place, not a scan stacking rows: under vmap the
     scan version copied the whole batch of grids on every row (measured 2-3x slower).
-    ``unroll`` rows per loop iteration: on a GPU each iteration pays a fixed launch and loop
-    cost that dwarfs a row's work, so unrolling trades compile time for latency.
+    ``unroll`` rows per loop iteration, as one block: read the block and the row before it,
+    update its rows one after the other, write it back with one update. On a GPU each loop
+    iteration pays a fixed latency that dwarfs a row's work. (``fori_loop(unroll=k)`` instead
+    made XLA copy the whole grid inside the loop: 5-6x slower on the CPU.) The last block is
+    moved back to end at the last row; the rows it does again come out the same, since their
+    previous row is final.
     """
     height = distance.shape[0]
+    if height < 2:
+        return distance
+    rows_per_block = min(unroll, height - 1)
+    blocks = -(-(height - 1) // rows_per_block)
     padding = jnp.full((1,) + distance.shape[2:], INF, distance.dtype)
+    # Positions in a block of rows_per_block + 1 rows: the previous row first, then the rows in sweep order.
+    order = list(range(rows_per_block, -1, -1)) if reverse else list(range(rows_per_block + 1))
 
-    def row(array, index):
-        return lax.dynamic_index_in_dim(array, index, 0, keepdims=False)
+    def relax_row(previous, current, low, high, free_row):
+        from_low = jnp.concatenate([padding, previous[:-1]]) + low
+        from_high = jnp.concatenate([previous[1:], padding]) + high
+        best = jnp.minimum(jnp.minimum(current, previous + 1.0), jnp.minimum(from_low, from_high))
+        return jnp.where(free_row, best, INF)
 
-    def step(count, grid):
-        index = height - 1 - count if reverse else count
-        previous = row(grid, index + 1 if reverse else index - 1)
-        from_low = jnp.concatenate([padding, previous[:-1]]) + row(cost_low, index)
-        from_high = jnp.concatenate([previous[1:], padding]) + row(cost_high, index)
-        best = jnp.minimum(jnp.minimum(row(grid, index), previous + 1.0), jnp.minimum(from_low, from_high))
-        best = jnp.where(row(free, index), best, INF)
-        return lax.dynamic_update_index_in_dim(grid, best, index, 0)
+    def step(block, grid):
+        first_count = jnp.minimum(1 + block * rows_per_block, height - rows_per_block)
+        first = height - first_count - rows_per_block if reverse else first_count - 1
 
-    return lax.fori_loop(1, height, step, distance, unroll=unroll)
+        def window(array):
+            return lax.dynamic_slice_in_dim(array, first, rows_per_block + 1, 0)
+
+        values, free_rows, low, high = window(grid), window(free), window(cost_low), window(cost_high)
+        new_rows = {order[0]: values[order[0]]}
+        previous = values[order[0]]
+        for position in order[1:]:
+            previous = relax_row(previous, values[position], low[position], high[position], free_rows[position])
+            new_rows[position] = previous
+        block_values = jnp.stack([new_rows[position] for position in range(rows_per_block + 1)])
+        return lax.dynamic_update_slice_in_dim(grid, block_values, first, 0)
+
+    return lax.fori_loop(0, blocks, step, distance)
 
 
 def _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed, unroll: int = 1):
