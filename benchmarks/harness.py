@@ -26,7 +26,12 @@ RESULTS_DIRECTORY = Path(__file__).resolve().parent / "results"
 
 
 def commit() -> str:
-    """The current git commit (with '+dirty' when the tree has changes), or 'unknown'."""
+    """The current git commit (with '+dirty' when the tree has changes), or 'unknown'.
+
+    ``JAXCAM_COMMIT`` wins when set: the device machine's copy of the tree carries git
+    metadata that can be older than the tree itself (it said 822d762+dirty for 35abc08)."""
+    if os.environ.get("JAXCAM_COMMIT", "unknown") != "unknown":
+        return os.environ["JAXCAM_COMMIT"]
     try:
         root = Path(__file__).resolve().parent.parent
         head = subprocess.run(

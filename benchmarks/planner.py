@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled
+from jaxcam import geodesic
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.agents.planners import MAPPER_OF, plan
 from jaxcam.config import AgentConfig
@@ -50,7 +51,7 @@ def bench(writer, navigation: str, env, params, num_envs: int, agent_config: Age
     memory = device_memory_bytes()
     variant = f"{navigation} {agent_config.relaxation_method}"
     if agent_config.relaxation_method == "sweep":
-        variant += f" unroll={agent_config.relaxation_unroll}"
+        variant += f" unroll={agent_config.relaxation_unroll or geodesic.default_sweep_unroll()}"
     writer.add(benchmark="plan_step", variant=variant, num_envs=num_envs, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, ms_per_call=1e3 * seconds, compile_seconds=compile_seconds,
                device_memory_mb=None if memory is None else memory / 2**20)

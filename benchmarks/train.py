@@ -26,7 +26,7 @@ import time
 import jax
 
 from benchmarks.harness import ResultWriter, block, device_memory_bytes, time_compiled
-from jaxcam import distributed
+from jaxcam import distributed, geodesic
 from jaxcam.train import TrainConfig, build
 
 COLUMNS = ["benchmark", "variant", "num_envs", "devices", "grid", "steps_per_second", "us_per_env_step",
@@ -58,8 +58,8 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
     grid = "x".join(str(n) for n in setup.env_params.scenes.shape) + f" {config.family}/{config.split}"
     epochs = "unrolled" if trainer.unroll_epochs else "scanned"
     relaxation = config.relaxation_method
-    if relaxation == "sweep" and config.relaxation_unroll > 1:
-        relaxation += f" unroll={config.relaxation_unroll}"
+    if relaxation == "sweep":
+        relaxation += f" unroll={config.relaxation_unroll or geodesic.default_sweep_unroll()}"
     variant = f"{config.agent} ({relaxation}), {config.num_steps}-step rollouts, epochs {epochs}"
     writer.add(benchmark="train_update", variant=variant,
                num_envs=config.num_envs, devices=devices, grid=grid, steps_per_second=rate,
@@ -84,7 +84,7 @@ def main(argv=None):
     parser.add_argument("--relaxation-methods", nargs="+", default=[TrainConfig.relaxation_method],
                         help="planner wavefront relaxations to measure (sweep, lines)")
     parser.add_argument("--relaxation-unroll", type=int, default=TrainConfig.relaxation_unroll,
-                        help="rows per loop iteration of the sweep relaxation (default 1)")
+                        help="rows per loop iteration of the sweep relaxation (default: by backend)")
     parser.add_argument("--devices", type=int, nargs="+", default=[1],
                         help="device counts to measure; batches are then envs per device (default 1)")
     parser.add_argument("--num-train-episodes", type=int, default=32,

@@ -417,8 +417,16 @@ def _relax_rounds(distance, free, rounds: int, method: str, unroll: int = 1):
     )
 
 
+def default_sweep_unroll() -> int:
+    """Rows per sweep iteration on the default backend, by measurement (benchmarks/results/planner.md):
+    on an H100 8-row blocks made the planner step 4.4x faster at 128 envs (21.2 -> 4.8 ms) and
+    1.3x at 1,024 (32 rows: no better); on the CPU blocks were 5-6x slower (XLA CPU), so 1."""
+    return 1 if jax.default_backend() == "cpu" else 8
+
+
 def relax_cells(
-    distance_cells, free, rounds: int, *, method: str = "sweep", batch_minor: bool | None = None, unroll: int = 1
+    distance_cells, free, rounds: int, *, method: str = "sweep", batch_minor: bool | None = None,
+    unroll: int | None = None,
 ) -> jax.Array:
     """``rounds`` (static) more relaxation rounds of a wavefront in cells, float32[H, W].
 
@@ -432,12 +440,14 @@ def relax_cells(
     between calls, and enough rounds reach the exact field of ``distance_field``; restart from
     ``initial_cells`` when the map changes. Non-free cells are set to +inf. "lines" rounds its
     input to whole units of 1/2378 cell (values it returned come back exactly up to 2,048 cells).
-    ``unroll``: rows per loop iteration of the sweep (same values; fewer, longer iterations).
+    ``unroll``: rows per loop iteration of the sweep (same values; fewer, longer iterations);
+    None picks by measurement (``default_sweep_unroll``).
     """
     if method not in RELAX_METHODS:
         raise ValueError(f"method must be one of {RELAX_METHODS}, got {method!r}")
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
         raise ValueError(f"rounds must be a static Python int >= 0, got {rounds!r}")
+    unroll = default_sweep_unroll() if unroll is None else unroll
     if isinstance(unroll, bool) or not isinstance(unroll, int) or unroll < 1:
         raise ValueError(f"unroll must be a static Python int >= 1, got {unroll!r}")
     distance_cells = jnp.asarray(distance_cells, jnp.float32)

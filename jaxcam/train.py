@@ -91,10 +91,12 @@ class TrainConfig:
 
     hidden_size: int = _NETWORK.hidden_size
     """GRU width of the camera network."""
+    initial_stay_probability: float | None = _NETWORK.initial_stay_probability
+    """Start from the fixed camera with this probability (default: uniform policy; see ExpoNetwork.prior_logits)."""
     relaxation_method: str = AgentConfig().relaxation_method
     """The planner's wavefront relaxation: sweep (fastest on CPU) or lines (log-depth, for GPUs)."""
-    relaxation_unroll: int = AgentConfig().relaxation_unroll
-    """Rows per loop iteration of the sweep relaxation (same paths; on a GPU, fewer loop round trips)."""
+    relaxation_unroll: int | None = AgentConfig().relaxation_unroll
+    """Rows per loop iteration of the sweep relaxation (same paths; default: 8 on a GPU, 1 on the CPU)."""
     unroll_epochs: bool | None = None
     """Compile PPO's epochs x minibatches unrolled (default: on the CPU only; see jaxcam.ppo)."""
     no_map_input: bool = False
@@ -143,8 +145,9 @@ class TrainConfig:
         return PPOConfig(**{name: getattr(self, name) for name in names})
 
     def network_config(self) -> ExpoConfig:
-        return dataclasses.replace(_NETWORK, hidden_size=self.hidden_size, use_map=not self.no_map_input,
-                                   use_heuristic=not self.no_heuristic_input,
+        return dataclasses.replace(_NETWORK, hidden_size=self.hidden_size,
+                                   initial_stay_probability=self.initial_stay_probability,
+                                   use_map=not self.no_map_input, use_heuristic=not self.no_heuristic_input,
                                    use_navigation_action=not self.no_navigation_action_input)
 
     def agent_config(self) -> AgentConfig:

@@ -102,3 +102,20 @@ def test_loading_refuses_another_config_and_a_damaged_file(tmp_path):
         checkpoint.load_tree(tmp_path / checkpoint.POLICY, parameter_template(network))
     with pytest.raises(ValueError, match="no training run"):
         load_camera_policy(tmp_path / "missing")
+
+
+def test_the_stay_prior_starts_from_the_fixed_camera():
+    # Camera actions are world-frame: the motor stays still when the camera turns with the body,
+    # so the favoured action must follow the upcoming navigation action (same indices).
+    config = ExpoConfig(hidden_size=32, initial_stay_probability=0.9)
+    network, params, observation, hidden = _init(config)
+    observation["upcoming_navigation_action"] = jnp.array([0, 1, 2])
+    _, logits, _ = network.apply(params, hidden, observation, jnp.zeros(BATCH, bool))
+    probabilities = np.asarray(jax.nn.softmax(logits))
+    np.testing.assert_allclose(np.diag(probabilities), 0.9, atol=0.02)
+    without_input = dataclasses.replace(config, use_navigation_action=False)
+    network, params, observation, hidden = _init(without_input)
+    _, logits, _ = network.apply(params, hidden, observation, jnp.zeros(BATCH, bool))
+    np.testing.assert_allclose(np.asarray(jax.nn.softmax(logits))[:, 0], 0.9, atol=0.02)  # KEEP
+    with pytest.raises(ValueError, match="initial_stay_probability"):
+        ExpoConfig(initial_stay_probability=1.0).validate()

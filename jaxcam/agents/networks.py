@@ -41,6 +41,8 @@ class ExpoConfig:
     map_features: int = 512  # paper Suppl. C
     embedding_size: int = 32  # paper Suppl. C, both embeddings
     hidden_size: int = 512  # GRU width (Habitat's default; the paper does not say)
+    initial_stay_probability: float | None = None  # the untrained policy's chance of not moving the camera
+    # motor: None = uniform logits (2/3 of the steps move it); see ExpoNetwork.prior_logits (ours, not the paper's)
 
     def validate(self) -> ExpoConfig:
         _require(self.use_map or self.use_heuristic or self.use_navigation_action,
@@ -49,6 +51,8 @@ class ExpoConfig:
             _require(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
         _require(len(self.map_channels) == 3 and min(self.map_channels) > 0,
                  f"map_channels must be three positive widths, got {self.map_channels}")
+        _require(self.initial_stay_probability is None or 0 < self.initial_stay_probability < 1,
+                 f"initial_stay_probability must be in (0, 1), got {self.initial_stay_probability}")
         return self
 
 
@@ -99,8 +103,30 @@ class ExpoNetwork(nn.Module):
     def initialize_hidden(self, batch_size: int) -> jax.Array:
         return jnp.zeros((batch_size, self.config.hidden_size), jnp.float32)
 
+    def prior_logits(self, observation):
+        """float32[B, 3] added to the actor's logits, or None: with ``initial_stay_probability``
+        p, log p on the camera action that leaves the motor still and log((1 - p) / 2) on the
+        other two. Camera actions are world-frame (SPEC 1), so the action that keeps the motor
+        still is the one matching the body's upcoming turn (KEEP, CAMERA_LEFT, CAMERA_RIGHT for
+        FORWARD, LEFT, RIGHT: the same indices). The actor's kernel starts near zero, so the
+        untrained policy is the fixed camera with probability p; the prior is a fixed function
+        of an input the network sees, so it changes the start of learning, not what can be
+        learned. Without the navigation-action input (ablation) the prior can only favour KEEP.
+        """
+        stay = self.config.initial_stay_probability
+        if stay is None:
+            return None
+        if self.config.use_navigation_action:
+            still = observation["upcoming_navigation_action"].astype(jnp.int32)
+        else:
+            still = jnp.full(observation["heuristic_direction"].shape, kinematics.KEEP, jnp.int32)
+        turn = (1.0 - stay) / (self.num_camera_actions - 1)
+        return jnp.where(jax.nn.one_hot(still, self.num_camera_actions) > 0, math.log(stay), math.log(turn))
+
     def encode(self, observation):
-        """float32[B, F]: the concatenated features of the inputs the config keeps."""
+        """float32[B, F]: the concatenated features of the inputs the config keeps (and, with
+        ``initial_stay_probability``, the prior logits as the last 3 columns, so the recurrent
+        step after them needs no other input)."""
         config = self.config
         features = []
         if config.use_map:
@@ -109,13 +135,19 @@ class ExpoNetwork(nn.Module):
             features.append(self.heuristic_embedding(observation["heuristic_direction"].astype(jnp.int32)))
         if config.use_navigation_action:
             features.append(self.navigation_embedding(observation["upcoming_navigation_action"].astype(jnp.int32)))
+        prior = self.prior_logits(observation)
+        if prior is not None:
+            features.append(prior)
         return jnp.concatenate(features, axis=-1)
 
     def recurrent_step(self, hidden, features, episode_start):
         # A new episode starts from a blank memory (PPO passes the flag of the step).
         hidden = jnp.where(episode_start[:, None], 0.0, hidden)
+        prior = 0.0
+        if self.config.initial_stay_probability is not None:
+            features, prior = features[:, :-self.num_camera_actions], features[:, -self.num_camera_actions:]
         hidden, output = self.gru(hidden, features)
-        return hidden, self.actor(output), self.critic(output)[:, 0]
+        return hidden, self.actor(output) + prior, self.critic(output)[:, 0]
 
     def __call__(self, hidden, observation, episode_start):
         return self.recurrent_step(hidden, self.encode(observation), episode_start)
