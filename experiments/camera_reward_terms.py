@@ -1,0 +1,143 @@
+"""The three terms of the camera reward (SPEC 7, Eq. 1) under each camera policy: why EXPO can fall below the fixed camera.
+
+Usage::
+
+    python -m experiments.camera_reward_terms --out experiments/results/camera_reward_terms
+    python -m experiments.camera_reward_terms --checkpoint runs/expo-occant ...   # with a trained camera too
+
+Plays each camera (with the occant planner) on the first ``--num-episodes`` episodes of the
+houseexpo val set for one seed and splits every step's camera reward into the heuristic term
+``alpha (s_prev - s)``, the area term ``beta (c - c_prev)`` and the turn penalty. Reported per
+camera: the per-episode sums of each term, and the mean immediate heuristic term on the steps
+where the motor moved and where it did not. The heuristic term telescopes (its sum is
+``alpha (s_0 - s_T)``, at most alpha * pi in size), yet on single steps it pays a motor move
+toward theta* several times the turn penalty: the signal a learner sees first.
+Writes OUT.md and OUT.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxcam import episodes as episode_module
+from jaxcam.agents import Agent
+from jaxcam.evaluate import build, episode_set_for, rule_camera
+
+CAMERAS = ("fixed", "heuristic", "swing", "random")
+
+
+def rollout_terms(wrapped, params, camera, camera_params, episode_index, keys, num_steps: int) -> dict:
+    """Per-step reward, motor flag, explored area and done mask, [B, T] each."""
+
+    def one_episode(episode, key):
+        reset_key, run_key = jax.random.split(key)
+        observation, state = wrapped.reset_to_episode(reset_key, params, episode)
+
+        def body(carry, step_key):
+            observation, state, camera_state, done = carry
+            camera_key, env_key = jax.random.split(step_key)
+            action, camera_state = camera.act(camera_params, observation, camera_state, camera_key)
+            previous_area = state.env.explored_area
+            observation, state, reward, terminated, truncated, info = wrapped.step(env_key, state, action, params)
+            ended = terminated | truncated
+            record = {"reward": reward, "motor": info["motor_moved"].astype(jnp.float32),
+                      "area_gain": jnp.where(ended, 0.0, info["explored_area"] - previous_area), "live": ~done}
+            return (observation, state, camera_state, done | ended), record
+
+        _, records = jax.lax.scan(body, (observation, state, camera.init(), jnp.bool_(False)),
+                                  jax.random.split(run_key, num_steps))
+        return records
+
+    return jax.jit(jax.vmap(one_episode))(episode_index, keys)
+
+
+def summarise(records, heuristic_scale: float, area_scale: float, turn_penalty: float) -> dict:
+    records = {name: np.asarray(value) for name, value in records.items()}
+    live = records["live"].astype(bool)
+    area = area_scale * records["area_gain"]
+    motor = turn_penalty * records["motor"]
+    heuristic = records["reward"] - area + motor  # what is left of Eq. 1
+    moved = live & (records["motor"] > 0)
+    still = live & (records["motor"] == 0)
+    per_episode = {name: float((term * live).sum(axis=1).mean()) for name, term in
+                   (("return", records["reward"]), ("heuristic_term", heuristic), ("area_term", area),
+                    ("turn_penalty", -motor))}
+    return per_episode | {
+        "motor_use": float(moved.sum() / live.sum() * 100.0),
+        "heuristic_term_when_moved": float(heuristic[moved].mean()) if moved.any() else None,
+        "heuristic_term_when_still": float(heuristic[still].mean()) if still.any() else None,
+        "area_term_when_moved": float(area[moved].mean()) if moved.any() else None,
+        "area_term_when_still": float(area[still].mean()) if still.any() else None,
+        "episode_length": float(live.sum(axis=1).mean()),
+    }
+
+
+def markdown(rows: dict) -> str:
+    lines = ["| camera | return | heuristic term | area term | turn penalty | motor use % | heuristic term per step "
+             "(moved / still) | area term per step (moved / still) |", "|---|---|---|---|---|---|---|---|"]
+    for name, row in rows.items():
+        def pair(first, second):
+            return " / ".join("-" if row[key] is None else f"{row[key]:.2f}" for key in (first, second))
+
+        lines.append(f"| {name} | {row['return']:.1f} | {row['heuristic_term']:.1f} | {row['area_term']:.1f} | "
+                     f"{row['turn_penalty']:.1f} | {row['motor_use']:.1f} | "
+                     f"{pair('heuristic_term_when_moved', 'heuristic_term_when_still')} | "
+                     f"{pair('area_term_when_moved', 'area_term_when_still')} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--navigation", default="occant", choices=["fbe", "occant"])
+    parser.add_argument("--split", default="val")
+    parser.add_argument("--num-episodes", type=int, default=32)
+    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--checkpoint", default=None, help="a run directory of python -m jaxcam.train: add its camera")
+    parser.add_argument("--out", default=None, help="write OUT.md and OUT.json")
+    arguments = parser.parse_args(argv)
+    command = "python -m experiments.camera_reward_terms " + " ".join(sys.argv[1:] if argv is None else argv)
+    episode_set = episode_module.subset(episode_set_for("houseexpo", arguments.split, 3), arguments.num_episodes)
+    agent = Agent.parse(f"{arguments.navigation}+fixed")
+    wrapped, params = build(agent, "houseexpo", arguments.split, episode_set)
+    episode_index = jnp.arange(episode_set.num_episodes, dtype=jnp.int32)
+    keys = jax.vmap(lambda index: jax.random.fold_in(jax.random.PRNGKey(arguments.seed), index))(episode_index)
+    cameras = {name: (rule_camera(name, wrapped.agent_config, wrapped.config.core.world.heading_step_degrees), None)
+               for name in CAMERAS}
+    if arguments.checkpoint:
+        from jaxcam.agents.learned import load_camera_policy
+
+        camera, _ = load_camera_policy(arguments.checkpoint, greedy=False)
+        cameras[f"expo ({Path(arguments.checkpoint).name})"] = (camera, None)
+    rows = {}
+    for name, (camera, camera_params) in cameras.items():
+        records = rollout_terms(wrapped, params, camera, camera.params if camera_params is None else camera_params,
+                                episode_index, keys, arguments.steps)
+        rows[name] = summarise(records, float(params.heuristic_scale), float(params.area_scale),
+                               float(params.turn_penalty))
+        print(name, json.dumps({key: None if value is None else round(value, 3) for key, value in rows[name].items()}),
+              flush=True)
+    table = markdown(rows)
+    print(table)
+    if arguments.out:
+        out = Path(arguments.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        header = (f"Camera reward terms (Eq. 1: alpha = 10, beta = 1, turn penalty 1), {arguments.navigation} planner, "
+                  f"houseexpo/{arguments.split}, first {episode_set.num_episodes} episodes of the 3-ON set, seed "
+                  f"{arguments.seed}, {arguments.steps} steps. Per-episode sums, and per-step means on the steps the "
+                  f"camera motor moved / stayed still.\n\nCommand: `{command}`\n\n")
+        out.with_suffix(".md").write_text(header + table + "\n")
+        out.with_suffix(".json").write_text(json.dumps({"command": command, "results": rows}, indent=1))
+        print(f"written to {out}.md and .json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
