@@ -1,4 +1,4 @@
-"""The three terms of the camera reward (SPEC 7, Eq. 1) under each camera policy: why EXPO can fall below the fixed camera.
+"""The three terms of the camera reward (SPEC 7, Eq. 1) under each camera policy (why EXPO fell below the fixed camera).
 
 Usage::
 
@@ -82,14 +82,14 @@ def summarise(records, heuristic_scale: float, area_scale: float, turn_penalty: 
 def markdown(rows: dict) -> str:
     lines = ["| camera | return | heuristic term | area term | turn penalty | motor use % | heuristic term per step "
              "(moved / still) | area term per step (moved / still) |", "|---|---|---|---|---|---|---|---|"]
-    for name, row in rows.items():
-        def pair(first, second):
-            return " / ".join("-" if row[key] is None else f"{row[key]:.2f}" for key in (first, second))
+    def pair(row, first, second):
+        return " / ".join("-" if row[key] is None else f"{row[key]:.2f}" for key in (first, second))
 
+    for name, row in rows.items():
         lines.append(f"| {name} | {row['return']:.1f} | {row['heuristic_term']:.1f} | {row['area_term']:.1f} | "
                      f"{row['turn_penalty']:.1f} | {row['motor_use']:.1f} | "
-                     f"{pair('heuristic_term_when_moved', 'heuristic_term_when_still')} | "
-                     f"{pair('area_term_when_moved', 'area_term_when_still')} |")
+                     f"{pair(row, 'heuristic_term_when_moved', 'heuristic_term_when_still')} | "
+                     f"{pair(row, 'area_term_when_moved', 'area_term_when_still')} |")
     return "\n".join(lines)
 
 

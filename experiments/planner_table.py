@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -52,6 +53,12 @@ def main(argv=None) -> None:
         earlier = json.loads(out.with_suffix(".json").read_text())["results"]
         summaries = [s for s in earlier if s["agent"] in arguments.agents and s["episode_set"] ==
                      episode_set.fingerprint() and s["seeds"] == list(arguments.seeds)]
+        # Rows written before summaries named their device: the table's header named it.
+        header_device = re.search(r"; device (.+?)\.\n", out.with_suffix(".md").read_text()) if out.with_suffix(
+            ".md").exists() else None
+        for summary in summaries:
+            if "device" not in summary and header_device:
+                summary["device"] = header_device.group(1)
         print(f"kept {len(summaries)} agents of {out.with_suffix('.json')}", flush=True)
     done = {s["agent"] for s in summaries}
     for name in arguments.agents:

@@ -162,8 +162,10 @@ class Evaluator:
             bar.update(len(chunk))
         bar.close()
         seconds = time.perf_counter() - start
-        return summarise(self.name, self.family, self.split, episode_set, list(seeds), num_steps, records, curves,
-                         seconds)
+        summary = summarise(self.name, self.family, self.split, episode_set, list(seeds), num_steps, records, curves,
+                            seconds)
+        summary["device"] = jax.devices()[0].device_kind  # seconds mean little without it
+        return summary
 
 
 def summarise(name, family, split, episode_set, seeds, num_steps, records, curves, seconds) -> dict:
@@ -207,13 +209,17 @@ def one_line(summary: dict) -> str:
             f"progress {summary['progress']:.1f} motor {summary['motor_use']:.1f}% ({summary['seconds']:.1f} s)")
 
 
-def markdown_table(summaries) -> str:
+def markdown_table(summaries, device_column: bool = False) -> str:
     lines = ["| agent | SPL | PPL | Success | Progress | motor use | camera return |", "|---|---|---|---|---|---|---|"]
+    if device_column:
+        lines = [lines[0] + " device |", lines[1] + "---|"]
     for s in summaries:
         cells = [f"{s[name]:.1f} ± {s[name + '_std']:.1f}" for name in ("spl", "ppl", "success", "progress",
                                                                           "motor_use")]
         # Rows made before the camera return was recorded have none.
         cells.append(f"{s['camera_return']:.1f} ± {s['camera_return_std']:.1f}" if "camera_return" in s else "-")
+        if device_column:
+            cells.append(s.get("device", "-"))
         lines.append(f"| {s['agent']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -221,10 +227,13 @@ def markdown_table(summaries) -> str:
 def write_results(summaries, out: Path, command: str) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     first = summaries[0]
+    devices = {s.get("device", jax.devices()[0].device_kind) for s in summaries}
+    where = f"device {devices.pop()}" if len(devices) == 1 else "devices in the last column"
     header = (f"{first['family']}/{first['split']}, {first['num_goals']}-ON, {first['num_episodes']} episodes "
               f"(set {first['episode_set']}) x seeds {first['seeds']}, {first['num_steps']} steps; "
-              f"device {jax.devices()[0].device_kind}.\n\nCommand: `{command}`\n\n")
-    out.with_suffix(".md").write_text(header + markdown_table(summaries) + "\n")
+              f"{where}.\n\nCommand: `{command}`\n\n")
+    out.with_suffix(".md").write_text(header + markdown_table(summaries, device_column=where.startswith("devices"))
+                                      + "\n")
     out.with_suffix(".json").write_text(json.dumps({"command": command, "results": summaries}, indent=1))
 
 
