@@ -5,6 +5,8 @@ Command (after the runs of experiments/expo_runs.txt were trained into runs/, e.
 
     python -m experiments.expo_tables
 
+or, from the runs' small files already committed here, ``python -m experiments.expo_tables --runs
+experiments/results/runs``.
 Reads each run's final evaluation (``runs/NAME/final_<family>.json``, 3-ON, 5 seeds, written by
 ``python -m jaxcam.train``) and the rule-based rows of experiments/results/table3_<family>.json
 (``python -m experiments.planner_table``), and writes into experiments/results/:
@@ -14,6 +16,8 @@ Reads each run's final evaluation (``runs/NAME/final_<family>.json``, 3-ON, 5 se
 - ``table3_with_expo.md``: Table 3's rule-based rows with the learned row beside them;
 - ``table2_ablations.md``: EXPO + occant and its six ablations on houseexpo test;
 - ``motor_use.md``: camera-motor use with and without the turn penalty (paper 5.70 % / 12.41 %);
+- ``all_runs.md``: every run found, with its options, beside the rule-based cameras (the
+  investigation runs, such as the stay prior, appear only here);
 - ``expo_learning_curves.png``: the training curves of every run found;
 - ``runs/NAME/``: each run's small files (config, metrics, final tables), kept as evidence.
 
@@ -41,9 +45,14 @@ SMALL_FILES = ("config.json", "metrics.jsonl", "checkpoint.json", "final_houseex
                "final_transfer.md", "final_transfer.json", "learning_curves.png")
 
 
+def run_options() -> dict[str, str]:
+    """NAME -> its ``python -m jaxcam.train`` options, in the order of the runs file."""
+    lines = [line.split(maxsplit=1) for line in RUNS_FILE.read_text().splitlines() if line.strip() and line[0] != "#"]
+    return {parts[0]: parts[1] if len(parts) > 1 else "" for parts in lines}
+
+
 def run_names() -> list[str]:
-    lines = [line.split()[0] for line in RUNS_FILE.read_text().splitlines() if line.strip() and line[0] != "#"]
-    return lines
+    return list(run_options())
 
 
 def final(runs: Path, name: str, family: str) -> dict | None:
@@ -78,6 +87,30 @@ def table(rows, metrics=METRICS[:4]) -> str:
                                       for m in metrics) + " |"
     lines = [header, "|---" * (len(metrics) + 1) + "|"]
     lines += [f"| {label}{_reduced(row)} | {cells(row, metrics)} |" for label, row in rows]
+    return "\n".join(lines)
+
+
+def _value(row: dict | None, metric: str) -> str:
+    if row is None:
+        return "not run"
+    return f"{row[metric]:.1f}" if metric in row else "-"
+
+
+def all_runs_table(runs: Path, found: list[str], results: Path) -> str:
+    """One row per run found (houseexpo test, camera return beside the metrics), under the rule-based cameras."""
+    metrics = ("spl", "success", "motor_use", "camera_return")
+    lines = ["| run | options | SPL | success | motor use | camera return | transfer SPL |", "|---" * 7 + "|"]
+    rules, transfer_rules = rule_rows(results, "houseexpo"), rule_rows(results, "transfer")
+    planner_agents = [name for name in rules if name.split("+")[0] in ("occant", "fbe")]
+    for agent in sorted(planner_agents, key=lambda name: (name.split("+")[0] != "occant", name)):
+        values = " | ".join(_value(rules[agent], metric) for metric in metrics)
+        lines.append(f"| {agent} (rule-based) | - | {values} | {_value(transfer_rules.get(agent), 'spl')} |")
+    options = run_options()
+    for name in found:
+        row = final(runs, name, "houseexpo")
+        values = " | ".join(_value(row, metric) for metric in metrics)
+        lines.append(f"| {name}{_reduced(row)} | `{options.get(name, '')}` | {values} | "
+                     f"{_value(final(runs, name, 'transfer'), 'spl')} |")
     return "\n".join(lines)
 
 
@@ -130,8 +163,12 @@ def main(argv=None) -> int:
             ("EXPO + occant, no turn penalty", final(runs, "expo-occant-no-turn-penalty", "houseexpo"))]
     write(results, "motor_use.md", "Camera-motor use with and without the turn penalty (paper: 5.70 % and 12.41 %)",
           table(rows, ("motor_use", "spl")), command)
+    write(results, "all_runs.md", "Every training run (houseexpo test; camera return = summed camera reward per "
+          "episode)", all_runs_table(runs, found, results), command)
     for name in found:
         target = results / "runs" / name
+        if target.resolve() == (runs / name).resolve():
+            continue  # rebuilt from the committed evidence (--runs experiments/results/runs)
         target.mkdir(parents=True, exist_ok=True)
         for file in SMALL_FILES:
             if (runs / name / file).exists():

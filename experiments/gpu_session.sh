@@ -69,7 +69,11 @@ train_run() {
   options=$(awk -v name="$1" '$1 == name { $1 = ""; print }' experiments/expo_runs.txt)
   [ -n "$options" ] || { echo "no run $1 in experiments/expo_runs.txt"; return; }
   stage "${TRAIN_LIMIT:-240}" python -m jaxcam.train --out "runs/$1" $options --no-progress ${TRAIN_ARGS:-}
-  [ -f "runs/$1/policy.npz" ] && cp "runs/$1/policy.npz" "$OUT/$1-policy.npz"
+  # At most 8 files of 16 MiB (64 MiB in all) come back from $OUT, and a policy is ~13 MB: only the first
+  # KEEP_POLICIES runs to finish send theirs (the tables need none; camera_reward_terms.py does).
+  if [ -f "runs/$1/policy.npz" ] && [ "$(ls "$OUT"/*-policy.npz 2>/dev/null | wc -l)" -lt "${KEEP_POLICIES:-4}" ]; then
+    cp "runs/$1/policy.npz" "$OUT/$1-policy.npz"
+  fi
 }
 for name in $STAGES; do
   in_background run_stage "$name"

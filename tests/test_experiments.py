@@ -1,0 +1,49 @@
+"""The experiment scripts that turn runs into tables: missing runs are named, never filled in."""
+
+import json
+
+from experiments import expo_tables
+
+
+def _summary(agent, family, spl, **extra):
+    row = {"agent": agent, "family": family, "split": "test", "num_goals": 3, "num_episodes": 1000,
+           "seeds": [0, 1, 2, 3, 4], "num_steps": 500}
+    for metric in expo_tables.METRICS:
+        row[metric], row[f"{metric}_std"] = spl, 0.5
+    return {**row, **extra}
+
+
+def test_expo_tables_name_missing_runs_and_list_every_run(tmp_path):
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    run = runs / "expo-occant"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text("{}")
+    (run / "metrics.jsonl").write_text(json.dumps({"frames": 16384, "episode_return": -10.0, "success": 0.5,
+                                                   "spl": 0.4, "motor_use": 0.6, "episodes_done": 3}) + "\n")
+    (run / "final_houseexpo.json").write_text(json.dumps(
+        {"results": [_summary("occant+expo", "houseexpo", 57.6, camera_return=-81.1)]}))
+    results.mkdir()
+    (results / "table3_houseexpo.json").write_text(json.dumps(
+        {"results": [_summary("occant+fixed", "houseexpo", 69.1), _summary("oracle+fixed", "houseexpo", 100.0)]}))
+
+    assert expo_tables.main(["--runs", str(runs), "--results", str(results)]) == 0
+
+    table1 = (results / "table1_planners.md").read_text()
+    assert "| occant + EXPO | 57.6 ± 0.5" in table1
+    assert "| fbe + EXPO | not run" in table1  # never filled in
+    assert "| occant (fixed camera) | 69.1 ± 0.5" in table1
+    all_runs = (results / "all_runs.md").read_text()
+    assert "| expo-occant | `--agent occant+expo` | 57.6 | 57.6 | 57.6 | -81.1 | not run |" in all_runs
+    assert "occant+fixed (rule-based)" in all_runs and "oracle" not in all_runs
+    assert (results / "runs" / "expo-occant" / "final_houseexpo.json").exists()
+    # Rebuilding from the copies kept as evidence gives the same tables.
+    assert expo_tables.main(["--runs", str(results / "runs"), "--results", str(results)]) == 0
+    def body(text):  # the tables, without the command line that made them
+        return text.split("\n\n", 2)[2]
+
+    assert body((results / "table1_planners.md").read_text()) == body(table1)
+
+
+def test_expo_tables_without_runs_exits_2(tmp_path, capsys):
+    assert expo_tables.main(["--runs", str(tmp_path / "none"), "--results", str(tmp_path)]) == 2
+    assert "no training run" in capsys.readouterr().err
