@@ -7,6 +7,7 @@ Command (after the runs of experiments/expo_runs.txt were trained into runs/, e.
 
 or, from the runs' small files already committed here, ``python -m experiments.expo_tables --runs
 experiments/results/runs``.
+
 Reads each run's final evaluation (``runs/NAME/final_<family>.json``, 3-ON, 5 seeds, written by
 ``python -m jaxcam.train``) and the rule-based rows of experiments/results/table3_<family>.json
 (``python -m experiments.planner_table``), and writes into experiments/results/:
@@ -101,8 +102,7 @@ def all_runs_table(runs: Path, found: list[str], results: Path) -> str:
     metrics = ("spl", "success", "motor_use", "camera_return")
     lines = ["| run | options | SPL | success | motor use | camera return | transfer SPL |", "|---" * 7 + "|"]
     rules, transfer_rules = rule_rows(results, "houseexpo"), rule_rows(results, "transfer")
-    planner_agents = [name for name in rules if name.split("+")[0] in ("occant", "fbe")]
-    for agent in sorted(planner_agents, key=lambda name: (name.split("+")[0] != "occant", name)):
+    for agent in [name for name in rules if name.split("+")[0] in ("occant", "fbe")]:  # Table 3's order
         values = " | ".join(_value(rules[agent], metric) for metric in metrics)
         lines.append(f"| {agent} (rule-based) | - | {values} | {_value(transfer_rules.get(agent), 'spl')} |")
     options = run_options()

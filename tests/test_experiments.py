@@ -5,6 +5,11 @@ import json
 from experiments import expo_tables
 
 
+def _table_body(text):
+    """A written table without the command line that made it."""
+    return text.split("\n\n", 2)[2]
+
+
 def _summary(agent, family, spl, **extra):
     row = {"agent": agent, "family": family, "split": "test", "num_goals": 3, "num_episodes": 1000,
            "seeds": [0, 1, 2, 3, 4], "num_steps": 500}
@@ -38,10 +43,7 @@ def test_expo_tables_name_missing_runs_and_list_every_run(tmp_path):
     assert (results / "runs" / "expo-occant" / "final_houseexpo.json").exists()
     # Rebuilding from the copies kept as evidence gives the same tables.
     assert expo_tables.main(["--runs", str(results / "runs"), "--results", str(results)]) == 0
-    def body(text):  # the tables, without the command line that made them
-        return text.split("\n\n", 2)[2]
-
-    assert body((results / "table1_planners.md").read_text()) == body(table1)
+    assert _table_body((results / "table1_planners.md").read_text()) == _table_body(table1)
 
 
 def test_expo_tables_without_runs_exits_2(tmp_path, capsys):
