@@ -8,8 +8,11 @@ setup:
 	$(PYTHON) -m pip install --upgrade pip
 	$(PYTHON) -m pip install -e ".[test,viz]"
 
+# Two or more workers (one per core, at most 4), each test file on one worker so that module
+# fixtures (a trained run, a 4-device subprocess) are built once; compilation is single-threaded,
+# so on CI's 2 cores this takes about half the time of a plain `pytest`.
 test:
-	$(PYTHON) -m pytest
+	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile
 
 lint:
 	$(PYTHON) -m ruff check jaxcam tests benchmarks experiments

@@ -3,7 +3,7 @@
 Usage::
 
     python -m experiments.camera_reward_terms --out experiments/results/camera_reward_terms
-    python -m experiments.camera_reward_terms --checkpoint runs/expo-occant ...   # with a trained camera too
+    python -m experiments.camera_reward_terms --checkpoint runs/expo-occant runs/expo-fbe ...   # trained cameras too
 
 Plays each camera (with the occant planner) on the first ``--num-episodes`` episodes of the
 houseexpo val set for one seed and splits every step's camera reward into the heuristic term
@@ -12,6 +12,9 @@ camera: the per-episode sums of each term, and the mean immediate heuristic term
 where the motor moved and where it did not. The heuristic term telescopes (its sum is
 ``alpha (s_0 - s_T)``, at most alpha * pi in size), yet on single steps it pays a motor move
 toward theta* several times the turn penalty: the signal a learner sees first.
+A second table gives each camera's action given the body's upcoming action: camera actions are
+in the world frame (SPEC 1), so a camera that stays locked to the body turns with it (LEFT on
+LEFT), and one that ignores the body's action pays the turn penalty whenever the body turns.
 Writes OUT.md and OUT.json.
 """
 
@@ -27,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxcam import episodes as episode_module
+from jaxcam import kinematics
 from jaxcam.agents import Agent
 from jaxcam.evaluate import build, episode_set_for, rule_camera
 
@@ -44,10 +48,12 @@ def rollout_terms(wrapped, params, camera, camera_params, episode_index, keys, n
             observation, state, camera_state, done = carry
             camera_key, env_key = jax.random.split(step_key)
             action, camera_state = camera.act(camera_params, observation, camera_state, camera_key)
-            previous_area = state.env.explored_area
+            previous_area, navigation_action = state.env.explored_area, observation["upcoming_navigation_action"]
             observation, state, reward, terminated, truncated, info = wrapped.step(env_key, state, action, params)
             ended = terminated | truncated
             record = {"reward": reward, "motor": info["motor_moved"].astype(jnp.float32),
+                      "camera_action": jnp.asarray(action, jnp.int32),
+                      "navigation_action": navigation_action,
                       "area_gain": jnp.where(ended, 0.0, info["explored_area"] - previous_area), "live": ~done}
             return (observation, state, camera_state, done | ended), record
 
@@ -76,7 +82,25 @@ def summarise(records, heuristic_scale: float, area_scale: float, turn_penalty: 
         "area_term_when_moved": float(area[moved].mean()) if moved.any() else None,
         "area_term_when_still": float(area[still].mean()) if still.any() else None,
         "episode_length": float(live.sum(axis=1).mean()),
+        "camera_action_given_navigation_action": action_given_navigation(records, live),
     }
+
+
+NAVIGATION_NAMES = ("FORWARD", "LEFT", "RIGHT")
+CAMERA_NAMES = ("KEEP", "LEFT", "RIGHT")
+
+
+def action_given_navigation(records, live) -> dict:
+    """{body action: {"share": % of live steps, camera action: % of those steps}}."""
+    table = {}
+    for navigation in range(kinematics.NUM_NAVIGATION_ACTIONS):
+        steps = live & (records["navigation_action"] == navigation)
+        row = {"share": float(steps.sum() / live.sum() * 100.0)}
+        for camera in range(kinematics.NUM_CAMERA_ACTIONS):
+            chosen = (steps & (records["camera_action"] == camera)).sum()
+            row[CAMERA_NAMES[camera]] = float(chosen / steps.sum() * 100.0) if steps.any() else None
+        table[NAVIGATION_NAMES[navigation]] = row
+    return table
 
 
 def markdown(rows: dict) -> str:
@@ -93,6 +117,19 @@ def markdown(rows: dict) -> str:
     return "\n".join(lines)
 
 
+def action_markdown(rows: dict) -> str:
+    """P(camera action | body action) in %, one row per camera (a body-locked camera: KEEP / LEFT / RIGHT)."""
+    lines = ["| camera | body FORWARD / LEFT / RIGHT, % of steps | camera KEEP / LEFT / RIGHT % when body FORWARD | "
+             "... when body LEFT | ... when body RIGHT |", "|---|---|---|---|---|"]
+    for name, row in rows.items():
+        given = row["camera_action_given_navigation_action"]
+        shares = " / ".join(f"{given[navigation]['share']:.0f}" for navigation in NAVIGATION_NAMES)
+        cells = [" / ".join("-" if given[navigation][camera] is None else f"{given[navigation][camera]:.0f}"
+                            for camera in CAMERA_NAMES) for navigation in NAVIGATION_NAMES]
+        lines.append(f"| {name} | {shares} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--navigation", default="occant", choices=["fbe", "occant"])
@@ -100,7 +137,8 @@ def main(argv=None) -> int:
     parser.add_argument("--num-episodes", type=int, default=32)
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--checkpoint", default=None, help="a run directory of python -m jaxcam.train: add its camera")
+    parser.add_argument("--checkpoint", nargs="*", default=[],
+                        help="run directories of python -m jaxcam.train: add their cameras")
     parser.add_argument("--out", default=None, help="write OUT.md and OUT.json")
     arguments = parser.parse_args(argv)
     command = "python -m experiments.camera_reward_terms " + " ".join(sys.argv[1:] if argv is None else argv)
@@ -111,20 +149,26 @@ def main(argv=None) -> int:
     keys = jax.vmap(lambda index: jax.random.fold_in(jax.random.PRNGKey(arguments.seed), index))(episode_index)
     cameras = {name: (rule_camera(name, wrapped.agent_config, wrapped.config.core.world.heading_step_degrees), None)
                for name in CAMERAS}
-    if arguments.checkpoint:
-        from jaxcam.agents.learned import load_camera_policy
+    from jaxcam.agents.learned import load_camera_policy
 
-        camera, _ = load_camera_policy(arguments.checkpoint, greedy=False)
-        cameras[f"expo ({Path(arguments.checkpoint).name})"] = (camera, None)
+    for run_dir in arguments.checkpoint:
+        try:
+            camera, _ = load_camera_policy(run_dir, greedy=False)
+        except (ValueError, OSError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        cameras[f"expo ({Path(run_dir).name})"] = (camera, None)
     rows = {}
     for name, (camera, camera_params) in cameras.items():
         records = rollout_terms(wrapped, params, camera, camera.params if camera_params is None else camera_params,
                                 episode_index, keys, arguments.steps)
         rows[name] = summarise(records, float(params.heuristic_scale), float(params.area_scale),
                                float(params.turn_penalty))
-        print(name, json.dumps({key: None if value is None else round(value, 3) for key, value in rows[name].items()}),
-              flush=True)
-    table = markdown(rows)
+        print(name, json.dumps({key: value if value is None or isinstance(value, dict) else round(value, 3)
+                                for key, value in rows[name].items()}), flush=True)
+    table = (markdown(rows) + "\n\nCamera action given the body's upcoming action (world-frame camera actions: a "
+             "camera locked to the body answers KEEP / LEFT / RIGHT to FORWARD / LEFT / RIGHT):\n\n"
+             + action_markdown(rows))
     print(table)
     if arguments.out:
         out = Path(arguments.out)

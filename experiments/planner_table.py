@@ -9,7 +9,8 @@ Command (GPU recommended; on 2 CPU cores use --num-episodes 50 --seeds 0)::
 so the table can be made over several device sessions.
 
 Scores ``oracle+fixed`` and ``occant``/``fbe`` with the fixed, random, swing and heuristic
-cameras on the shipped 3-ON test set over 5 seeds, writing OUT.md / OUT.json after every
+cameras (and our ``spin``, the check on what EXPO learns without the turn penalty) on the
+shipped 3-ON test set over 5 seeds, writing OUT.md / OUT.json after every
 agent (so a cut-off run keeps what it finished) and OUT.png with the exploration curves.
 """
 
@@ -26,8 +27,8 @@ from jaxcam.agents import Agent
 from jaxcam.evaluate import DEFAULT_SEEDS, episode_set_for, evaluate_agent, write_results
 from jaxcam.viz import curves_figure
 
-AGENTS = ["oracle+fixed"] + [f"{nav}+{cam}" for nav in ("occant", "fbe") for cam in ("fixed", "random", "swing",
-                                                                                    "heuristic")]
+CAMERAS = ("fixed", "random", "swing", "heuristic", "spin")
+AGENTS = ["oracle+fixed"] + [f"{navigation}+{camera}" for navigation in ("occant", "fbe") for camera in CAMERAS]
 
 
 def main(argv=None) -> None:

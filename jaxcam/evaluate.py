@@ -27,7 +27,9 @@ import numpy as np
 from jaxcam import distributed
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
+    CAMERA_POLICIES,
     MAPPER_OF,
+    NAVIGATION_POLICIES,
     Agent,
     CameraInput,
     CameraPolicy,
@@ -243,8 +245,8 @@ def parse_arguments(argv=None):
         description="Score agents (navigation+camera) on a fixed MultiON episode set over several seeds.",
     )
     parser.add_argument("--agents", nargs="+", default=["occant+fixed", "occant+heuristic"],
-                        help="agents as NAVIGATION+CAMERA; navigation: oracle, fbe, occant; camera: fixed, "
-                             "random, swing, heuristic, or expo (learned; needs --checkpoint) "
+                        help=f"agents as NAVIGATION+CAMERA; navigation: {', '.join(NAVIGATION_POLICIES)}; camera: "
+                             f"{', '.join(CAMERA_POLICIES)}, or expo (learned; needs --checkpoint) "
                              "(default: occant+fixed occant+heuristic)")
     parser.add_argument("--checkpoint", default=None,
                         help="run directory of `python -m jaxcam.train` whose camera the expo agents use")

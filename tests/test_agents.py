@@ -113,11 +113,17 @@ def test_heuristic_camera_turns_toward_theta_star():
     assert int(camera_action("heuristic", _input(0, FORWARD, 0.2), state)[0]) == KEEP
 
 
+def test_spin_turns_left_in_the_world_whatever_the_body_does():
+    state = initial_camera_state()
+    for upcoming in (FORWARD, TURN_LEFT, TURN_RIGHT):
+        assert int(camera_action("spin", _input(2, upcoming, -0.8), state)[0]) == TURN_CAMERA_LEFT
+
+
 def test_unknown_names_are_clear_errors():
     with pytest.raises(ValueError, match="navigation policy"):
         Agent.parse("astar+fixed")
     with pytest.raises(ValueError, match="camera policy"):
-        Agent.parse("fbe+spin")
+        Agent.parse("fbe+spiral")
 
 
 def test_planner_needs_its_mapper(house):

@@ -47,7 +47,13 @@ def setting():
     return env, params, episode_set
 
 
-def test_spaces_contain_observations_and_actions(setting):
+@pytest.fixture(scope="module")
+def jitted_step(setting):
+    """One compiled step shared by the tests that need it (each compile costs seconds on the CPU)."""
+    return jax.jit(setting[0].step)
+
+
+def test_spaces_contain_observations_and_actions(setting, jitted_step):
     env, params, _ = setting
     observation, state = jax.jit(env.reset)(jax.random.PRNGKey(0), params)
     space = env.observation_space(params)
@@ -55,7 +61,7 @@ def test_spaces_contain_observations_and_actions(setting):
     assert observation["map"].shape == (50, 50) and observation["map"].dtype == jnp.uint8
     assert observation["rgb"].shape == (64, 64, 3) and observation["depth"].dtype == jnp.float32
     assert bool(env.action_space(params).contains(env.action_space(params).sample(jax.random.PRNGKey(1))))
-    step = jax.jit(env.step)
+    step = jitted_step
     for index in range(5):
         action = env.action_space(params).sample(jax.random.PRNGKey(index))
         observation, state, reward, terminated, truncated, info = step(jax.random.PRNGKey(10 + index), state,
@@ -75,39 +81,42 @@ def test_step_traces_once(setting):
     def step(key, state, action, params):
         return env.step(key, state, action, params)
 
-    _, state = env.reset(jax.random.PRNGKey(0), params)
+    _, state = jax.jit(env.reset)(jax.random.PRNGKey(0), params)  # eager, the reset alone took ~25 s on the CPU
     for index in range(3):
         step(jax.random.PRNGKey(index), state, jnp.array([index % 3, 0], jnp.int32), params)
     # New reward scales are traced params: no recompilation.
     step(jax.random.PRNGKey(9), state, jnp.array([0, 0], jnp.int32), params.replace(turn_penalty=0.0))
 
 
-def test_vmapped_step_equals_per_env(setting):
+def test_vmapped_step_equals_per_env(setting, jitted_step):
     env, params, _ = setting
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
-    _, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    # Jitted, as users run it (eager, op by op, this test took a minute on the CPU).
+    _, states = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
     actions = jnp.array([[0, 0], [1, 2], [2, 1], [0, 1]], jnp.int32)
-    batched = jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
+    batched = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
+    single_step = jitted_step
     for index in range(4):
         state = jax.tree_util.tree_map(lambda x, i=index: x[i], states)
-        single = env.step(keys[index], state, actions[index], params)
+        single = single_step(keys[index], state, actions[index], params)
         chex.assert_trees_all_close(jax.tree_util.tree_map(lambda x, i=index: x[i], batched), single, atol=1e-5)
 
 
 def test_found_switches_goal_and_finishing_terminates():
     params, episode_config, _ = _params(num_goals=2)
     env = MultiON(EnvConfig(episode=episode_config, auto_reset=False))
-    _, state = env.reset_to_episode(jax.random.PRNGKey(0), params, 0)
+    _, state = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
+    step = jax.jit(env.step)
     goals = episodes.cell_centres(params.episodes.goal_cells[0], params.scenes.cell_size)
     # Teleport next to goal 1: the move (a turn) is scored at the new pose.
     state = state.replace(pose=state.pose.replace(position=goals[0]))
-    _, state, reward, terminated, truncated, info = env.step(jax.random.PRNGKey(1), state,
-                                                             jnp.array([kinematics.TURN_LEFT, 0]), params)
+    _, state, reward, terminated, truncated, info = step(jax.random.PRNGKey(1), state,
+                                                         jnp.array([kinematics.TURN_LEFT, 0]), params)
     assert bool(info["found"]) and int(state.goal_index) == 1 and not bool(terminated)
     assert float(info["navigation_reward"]) > 2.9
     state = state.replace(pose=state.pose.replace(position=goals[1]))
-    _, state, reward, terminated, truncated, info = env.step(jax.random.PRNGKey(2), state,
-                                                             jnp.array([kinematics.TURN_LEFT, 0]), params)
+    _, state, reward, terminated, truncated, info = step(jax.random.PRNGKey(2), state,
+                                                         jnp.array([kinematics.TURN_LEFT, 0]), params)
     assert bool(terminated) and not bool(truncated)
     assert float(info["success"]) == 1.0 and float(info["progress"]) == 1.0
     assert float(info["navigation_reward"]) > 5.9
@@ -116,10 +125,10 @@ def test_found_switches_goal_and_finishing_terminates():
 def test_budget_truncates_and_auto_reset_starts_a_fresh_episode():
     params, episode_config, _ = _params(num_goals=1)
     env = MultiON(EnvConfig(episode=episode_config))
-    _, state = env.reset_to_episode(jax.random.PRNGKey(0), params, 0)
+    _, state = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
     state = state.replace(time=jnp.int32(env.config.core.world.step_budget - 1))
-    _, new_state, _, terminated, truncated, info = env.step(jax.random.PRNGKey(1), state,
-                                                            jnp.array([kinematics.TURN_LEFT, 0]), params)
+    _, new_state, _, terminated, truncated, info = jax.jit(env.step)(jax.random.PRNGKey(1), state,
+                                                                     jnp.array([kinematics.TURN_LEFT, 0]), params)
     assert bool(truncated) and not bool(terminated)
     assert int(new_state.time) == 0 and int(new_state.goal_index) == 0
     assert float(new_state.path_length) == 0.0

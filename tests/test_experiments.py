@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from experiments import expo_tables
 
 
@@ -49,3 +51,20 @@ def test_expo_tables_name_missing_runs_and_list_every_run(tmp_path):
 def test_expo_tables_without_runs_exits_2(tmp_path, capsys):
     assert expo_tables.main(["--runs", str(tmp_path / "none"), "--results", str(tmp_path)]) == 2
     assert "no training run" in capsys.readouterr().err
+
+
+def test_camera_action_given_navigation_counts_live_steps_only():
+    import numpy as np
+
+    from experiments import camera_reward_terms
+
+    # Two episodes x 4 steps; the second episode ends after 2 steps (its last 2 steps must not count).
+    records = {"navigation_action": np.array([[0, 1, 2, 0], [1, 1, 0, 0]]),
+               "camera_action": np.array([[0, 1, 2, 1], [1, 0, 2, 2]])}
+    live = np.array([[True, True, True, True], [True, True, False, False]])
+    table = camera_reward_terms.action_given_navigation(records, live)
+    assert table["FORWARD"] == pytest.approx({"share": 100 * 2 / 6, "KEEP": 50.0, "LEFT": 50.0, "RIGHT": 0.0})
+    assert table["LEFT"] == pytest.approx({"share": 100 * 3 / 6, "KEEP": 100 / 3, "LEFT": 200 / 3, "RIGHT": 0.0})
+    assert table["RIGHT"]["RIGHT"] == 100.0
+    text = camera_reward_terms.action_markdown({"fixed": {"camera_action_given_navigation_action": table}})
+    assert "| fixed | 33 / 50 / 17 | 50 / 50 / 0 | 33 / 67 / 0 | 0 / 0 / 100 |" in text

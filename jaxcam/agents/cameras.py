@@ -1,4 +1,4 @@
-"""Rule-based camera policies (SPEC 8): fixed, random, swing and heuristic.
+"""Rule-based camera policies (SPEC 8): fixed, random, swing and heuristic, and spin (ours).
 
 A camera policy maps what it sees of the step to a camera action (KEEP, TURN_CAMERA_LEFT,
 TURN_CAMERA_RIGHT; world frame) and may carry a small state. All of them read the same
@@ -10,6 +10,9 @@ camera, and the step's key. Each is a pure function for one environment.
 - ``random``: a uniformly random camera action.
 - ``swing``: sweeps the camera within +-90 deg around the body direction, one step per step.
 - ``heuristic``: turns toward theta* unless it lies within +-15 deg of the camera (ref).
+- ``spin`` (not in the paper): turns the camera left in the world frame every step, a slow
+  panorama whatever the body does. It is what EXPO learned without the turn penalty
+  (experiments/results/camera_reward_terms_runs.md), kept as the baseline that checks it.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from flax import struct
 from jaxcam.config import AgentConfig
 from jaxcam.kinematics import KEEP, TURN_CAMERA_LEFT, TURN_CAMERA_RIGHT, TURN_LEFT, TURN_RIGHT
 
-CAMERA_POLICIES = ("fixed", "random", "swing", "heuristic")
+CAMERA_POLICIES = ("fixed", "random", "swing", "heuristic", "spin")
 
 
 class CameraPolicy(NamedTuple):
@@ -105,4 +108,6 @@ def camera_action(
         angle = camera_input.heuristic_relative_angle
         turn = jnp.where(angle > tolerance, 1, jnp.where(angle < -tolerance, -1, 0))
         return _turn_to_action(turn), state
+    if name == "spin":
+        return jnp.int32(TURN_CAMERA_LEFT), state
     raise ValueError(f"unknown camera policy {name!r}; use one of {', '.join(CAMERA_POLICIES)}")
