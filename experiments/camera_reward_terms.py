@@ -3,19 +3,21 @@
 Usage::
 
     python -m experiments.camera_reward_terms --out experiments/results/camera_reward_terms
-    python -m experiments.camera_reward_terms --checkpoint runs/expo-occant runs/expo-fbe ...   # trained cameras too
+    python -m experiments.camera_reward_terms --checkpoint runs/expo-occant runs/expo-occant-stay-prior ...
 
-Plays each camera (with the occant planner) on the first ``--num-episodes`` episodes of the
-houseexpo val set for one seed and splits every step's camera reward into the heuristic term
-``alpha (s_prev - s)``, the area term ``beta (c - c_prev)`` and the turn penalty. Reported per
-camera: the per-episode sums of each term, and the mean immediate heuristic term on the steps
-where the motor moved and where it did not. The heuristic term telescopes (its sum is
+Plays each camera (with the occant planner, or ``--navigation fbe``) on the first
+``--num-episodes`` episodes of a shipped 3-ON set (default houseexpo val) for one seed and
+splits every step's camera reward into the heuristic term ``alpha (s_prev - s)``, the area term
+``beta (c - c_prev)`` and the turn penalty. Reported per camera: the per-episode sums of each
+term, and the mean immediate heuristic term on the steps where the motor moved and where it
+did not. The heuristic term telescopes (its sum is
 ``alpha (s_0 - s_T)``, at most alpha * pi in size), yet on single steps it pays a motor move
 toward theta* several times the turn penalty: the signal a learner sees first.
 A second table gives each camera's action given the body's upcoming action: camera actions are
 in the world frame (SPEC 1), so a camera that stays locked to the body turns with it (LEFT on
-LEFT), and one that ignores the body's action pays the turn penalty whenever the body turns.
-Writes OUT.md and OUT.json.
+LEFT), and one that ignores the body's action pays the turn penalty whenever the body turns;
+beside it, what the body did under each camera (its action shares, steps and collisions per
+episode). Writes OUT.md and OUT.json.
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ def rollout_terms(wrapped, params, camera, camera_params, episode_index, keys, n
             observation, state, reward, terminated, truncated, info = wrapped.step(env_key, state, action, params)
             ended = terminated | truncated
             record = {"reward": reward, "motor": info["motor_moved"].astype(jnp.float32),
+                      "collided": info["collided"].astype(jnp.float32),
                       "camera_action": jnp.asarray(action, jnp.int32),
                       "navigation_action": navigation_action,
                       "area_gain": jnp.where(ended, 0.0, info["explored_area"] - previous_area), "live": ~done}
@@ -82,6 +85,7 @@ def summarise(records, heuristic_scale: float, area_scale: float, turn_penalty: 
         "area_term_when_moved": float(area[moved].mean()) if moved.any() else None,
         "area_term_when_still": float(area[still].mean()) if still.any() else None,
         "episode_length": float(live.sum(axis=1).mean()),
+        "collisions": float((records["collided"] * live).sum(axis=1).mean()),
         "camera_action_given_navigation_action": action_given_navigation(records, live),
     }
 
@@ -118,22 +122,26 @@ def markdown(rows: dict) -> str:
 
 
 def action_markdown(rows: dict) -> str:
-    """P(camera action | body action) in %, one row per camera (a body-locked camera: KEEP / LEFT / RIGHT)."""
-    lines = ["| camera | body FORWARD / LEFT / RIGHT, % of steps | camera KEEP / LEFT / RIGHT % when body FORWARD | "
-             "... when body LEFT | ... when body RIGHT |", "|---|---|---|---|---|"]
+    """P(camera action | body action) in %, one row per camera (a body-locked camera: KEEP / LEFT / RIGHT),
+    beside what the body did under that camera (its action shares, episode length, collisions)."""
+    lines = ["| camera | body FORWARD / LEFT / RIGHT, % of steps | steps per episode | collisions per episode | "
+             "camera KEEP / LEFT / RIGHT % when body FORWARD | ... when body LEFT | ... when body RIGHT |",
+             "|---|---|---|---|---|---|---|"]
     for name, row in rows.items():
         given = row["camera_action_given_navigation_action"]
         shares = " / ".join(f"{given[navigation]['share']:.0f}" for navigation in NAVIGATION_NAMES)
         cells = [" / ".join("-" if given[navigation][camera] is None else f"{given[navigation][camera]:.0f}"
                             for camera in CAMERA_NAMES) for navigation in NAVIGATION_NAMES]
-        lines.append(f"| {name} | {shares} | " + " | ".join(cells) + " |")
+        body = f"{row.get('episode_length', float('nan')):.0f} | {row.get('collisions', float('nan')):.1f}"
+        lines.append(f"| {name} | {shares} | {body} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--navigation", default="occant", choices=["fbe", "occant"])
-    parser.add_argument("--split", default="val")
+    parser.add_argument("--family", default="houseexpo", choices=["houseexpo", "procgen", "transfer"])
+    parser.add_argument("--split", default="val", help="split of the family (transfer has only test)")
     parser.add_argument("--num-episodes", type=int, default=32)
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--seed", type=int, default=0)
@@ -142,9 +150,14 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="write OUT.md and OUT.json")
     arguments = parser.parse_args(argv)
     command = "python -m experiments.camera_reward_terms " + " ".join(sys.argv[1:] if argv is None else argv)
-    episode_set = episode_module.subset(episode_set_for("houseexpo", arguments.split, 3), arguments.num_episodes)
+    try:
+        episode_set = episode_set_for(arguments.family, arguments.split, 3)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    episode_set = episode_module.subset(episode_set, arguments.num_episodes)
     agent = Agent.parse(f"{arguments.navigation}+fixed")
-    wrapped, params = build(agent, "houseexpo", arguments.split, episode_set)
+    wrapped, params = build(agent, arguments.family, arguments.split, episode_set)
     episode_index = jnp.arange(episode_set.num_episodes, dtype=jnp.int32)
     keys = jax.vmap(lambda index: jax.random.fold_in(jax.random.PRNGKey(arguments.seed), index))(episode_index)
     cameras = {name: (rule_camera(name, wrapped.agent_config, wrapped.config.core.world.heading_step_degrees), None)
@@ -174,9 +187,9 @@ def main(argv=None) -> int:
         out = Path(arguments.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         header = (f"Camera reward terms (Eq. 1: alpha = 10, beta = 1, turn penalty 1), {arguments.navigation} planner, "
-                  f"houseexpo/{arguments.split}, first {episode_set.num_episodes} episodes of the 3-ON set, seed "
-                  f"{arguments.seed}, {arguments.steps} steps. Per-episode sums, and per-step means on the steps the "
-                  f"camera motor moved / stayed still.\n\nCommand: `{command}`\n\n")
+                  f"{arguments.family}/{arguments.split}, first {episode_set.num_episodes} episodes of the 3-ON set, "
+                  f"seed {arguments.seed}, {arguments.steps} steps. Per-episode sums, and per-step means on the "
+                  f"steps the camera motor moved / stayed still.\n\nCommand: `{command}`\n\n")
         out.with_suffix(".md").write_text(header + table + "\n")
         out.with_suffix(".json").write_text(json.dumps({"command": command, "results": rows}, indent=1))
         print(f"written to {out}.md and .json")
