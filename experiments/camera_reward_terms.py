@@ -152,8 +152,9 @@ def main(argv=None) -> int:
     command = "python -m experiments.camera_reward_terms " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         episode_set = episode_set_for(arguments.family, arguments.split, 3)
-    except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
+    except ValueError:
+        print(f"error: no shipped 3-ON episode set for {arguments.family}/{arguments.split}; use --split test "
+              "(houseexpo also has val)", file=sys.stderr)
         return 2
     episode_set = episode_module.subset(episode_set, arguments.num_episodes)
     agent = Agent.parse(f"{arguments.navigation}+fixed")
