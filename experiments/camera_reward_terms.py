@@ -34,7 +34,9 @@ import numpy as np
 from jaxcam import episodes as episode_module
 from jaxcam import kinematics
 from jaxcam.agents import Agent
+from jaxcam.agents.learned import load_camera_policy
 from jaxcam.evaluate import build, episode_set_for, rule_camera
+from jaxcam.registry import FAMILIES
 
 CAMERAS = ("fixed", "heuristic", "swing", "random")
 
@@ -132,7 +134,7 @@ def action_markdown(rows: dict) -> str:
         shares = " / ".join(f"{given[navigation]['share']:.0f}" for navigation in NAVIGATION_NAMES)
         cells = [" / ".join("-" if given[navigation][camera] is None else f"{given[navigation][camera]:.0f}"
                             for camera in CAMERA_NAMES) for navigation in NAVIGATION_NAMES]
-        body = f"{row.get('episode_length', float('nan')):.0f} | {row.get('collisions', float('nan')):.1f}"
+        body = f"{row['episode_length']:.0f} | {row['collisions']:.1f}"
         lines.append(f"| {name} | {shares} | {body} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -140,7 +142,7 @@ def action_markdown(rows: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--navigation", default="occant", choices=["fbe", "occant"])
-    parser.add_argument("--family", default="houseexpo", choices=["houseexpo", "procgen", "transfer"])
+    parser.add_argument("--family", default="houseexpo", choices=FAMILIES)
     parser.add_argument("--split", default="val", help="split of the family (transfer has only test)")
     parser.add_argument("--num-episodes", type=int, default=32)
     parser.add_argument("--steps", type=int, default=500)
@@ -163,8 +165,6 @@ def main(argv=None) -> int:
     keys = jax.vmap(lambda index: jax.random.fold_in(jax.random.PRNGKey(arguments.seed), index))(episode_index)
     cameras = {name: (rule_camera(name, wrapped.agent_config, wrapped.config.core.world.heading_step_degrees), None)
                for name in CAMERAS}
-    from jaxcam.agents.learned import load_camera_policy
-
     for run_dir in arguments.checkpoint:
         try:
             camera, _ = load_camera_policy(run_dir, greedy=False)

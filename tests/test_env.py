@@ -61,11 +61,10 @@ def test_spaces_contain_observations_and_actions(setting, jitted_step):
     assert observation["map"].shape == (50, 50) and observation["map"].dtype == jnp.uint8
     assert observation["rgb"].shape == (64, 64, 3) and observation["depth"].dtype == jnp.float32
     assert bool(env.action_space(params).contains(env.action_space(params).sample(jax.random.PRNGKey(1))))
-    step = jitted_step
     for index in range(5):
         action = env.action_space(params).sample(jax.random.PRNGKey(index))
-        observation, state, reward, terminated, truncated, info = step(jax.random.PRNGKey(10 + index), state,
-                                                                       action, params)
+        observation, state, reward, terminated, truncated, info = jitted_step(jax.random.PRNGKey(10 + index), state,
+                                                                              action, params)
         assert bool(space.contains(observation))
         assert reward.shape == () and terminated.dtype == jnp.bool_ and truncated.dtype == jnp.bool_
         assert np.isfinite(float(reward)) and np.isfinite(float(info["camera_reward"]))
@@ -95,10 +94,9 @@ def test_vmapped_step_equals_per_env(setting, jitted_step):
     _, states = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
     actions = jnp.array([[0, 0], [1, 2], [2, 1], [0, 1]], jnp.int32)
     batched = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
-    single_step = jitted_step
     for index in range(4):
         state = jax.tree_util.tree_map(lambda x, i=index: x[i], states)
-        single = single_step(keys[index], state, actions[index], params)
+        single = jitted_step(keys[index], state, actions[index], params)
         chex.assert_trees_all_close(jax.tree_util.tree_map(lambda x, i=index: x[i], batched), single, atol=1e-5)
 
 

@@ -66,5 +66,6 @@ def test_camera_action_given_navigation_counts_live_steps_only():
     assert table["FORWARD"] == pytest.approx({"share": 100 * 2 / 6, "KEEP": 50.0, "LEFT": 50.0, "RIGHT": 0.0})
     assert table["LEFT"] == pytest.approx({"share": 100 * 3 / 6, "KEEP": 100 / 3, "LEFT": 200 / 3, "RIGHT": 0.0})
     assert table["RIGHT"]["RIGHT"] == 100.0
-    text = camera_reward_terms.action_markdown({"fixed": {"camera_action_given_navigation_action": table}})
-    assert "| fixed | 33 / 50 / 17 | nan | nan | 50 / 50 / 0 | 33 / 67 / 0 | 0 / 0 / 100 |" in text
+    row = {"camera_action_given_navigation_action": table, "episode_length": 3.0, "collisions": 0.5}
+    text = camera_reward_terms.action_markdown({"fixed": row})
+    assert "| fixed | 33 / 50 / 17 | 3 | 0.5 | 50 / 50 / 0 | 33 / 67 / 0 | 0 / 0 / 100 |" in text
