@@ -23,12 +23,11 @@ import sys
 from pathlib import Path
 
 from jaxcam import episodes as episode_module
-from jaxcam.agents import Agent
+from jaxcam.agents import CAMERA_POLICIES, Agent
 from jaxcam.evaluate import DEFAULT_SEEDS, episode_set_for, evaluate_agent, write_results
 from jaxcam.viz import curves_figure
 
-CAMERAS = ("fixed", "random", "swing", "heuristic", "spin")
-AGENTS = ["oracle+fixed"] + [f"{navigation}+{camera}" for navigation in ("occant", "fbe") for camera in CAMERAS]
+AGENTS = ["oracle+fixed"] + [f"{navigation}+{camera}" for navigation in ("occant", "fbe") for camera in CAMERA_POLICIES]
 
 
 def main(argv=None) -> None:

@@ -2,9 +2,10 @@
 
 import json
 
+import numpy as np
 import pytest
 
-from experiments import expo_tables
+from experiments import camera_reward_terms, expo_tables
 
 
 def _table_body(text):
@@ -54,10 +55,6 @@ def test_expo_tables_without_runs_exits_2(tmp_path, capsys):
 
 
 def test_camera_action_given_navigation_counts_live_steps_only():
-    import numpy as np
-
-    from experiments import camera_reward_terms
-
     # Two episodes x 4 steps; the second episode ends after 2 steps (its last 2 steps must not count).
     records = {"navigation_action": np.array([[0, 1, 2, 0], [1, 1, 0, 0]]),
                "camera_action": np.array([[0, 1, 2, 1], [1, 0, 2, 2]])}
