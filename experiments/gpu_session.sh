@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
-#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain tables headroom foundrule
-#     benchseeds train (default: bench benchplanner benchtrain tables train)
+#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain tables large headroom
+#     foundrule benchseeds train (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
 # come back from $OUT). The tables resume: agents already in experiments/results/table3_*.json are kept.
@@ -55,6 +55,10 @@ run_stage() {
         --out experiments/results/table3_houseexpo
       stage "${TRANSFER_LIMIT:-110}" python -m experiments.planner_table --family transfer --resume \
         --out experiments/results/table3_transfer ;;
+    large)
+      # The harder test condition (the large procedural family, docs/design/scenes.md).
+      stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family large --resume \
+        --out experiments/results/table3_large ;;
     train)
       for name in ${TRAIN_RUNS:-expo-occant expo-fbe}; do
         in_background train_run "$name"
@@ -73,7 +77,7 @@ run_stage() {
     benchseeds)
       # What N training seeds side by side cost against one (seed_cost), at the paper's 36 envs.
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.train --batches 36 --num-seeds 1 3 --num-train-episodes 64 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, tables, headroom, foundrule, benchseeds, train)" ;;
+    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, tables, large, headroom, foundrule, benchseeds, train)" ;;
   esac
 }
 train_run() {

@@ -16,7 +16,8 @@ import time
 from jaxcam import episodes, registry
 from jaxcam.config import EpisodeConfig, WorldConfig
 
-SETS = (("houseexpo", "test", 1000), ("houseexpo", "val", 200), ("transfer", "test", 1000), ("procgen", "test", 1000))
+SETS = (("houseexpo", "test", 1000), ("houseexpo", "val", 200), ("transfer", "test", 1000), ("procgen", "test", 1000),
+        ("large", "test", 1000))
 BASE_SEED = 20221128  # NeurIPS 2022; one seed per (family, split, N) derived from it (ours)
 
 

@@ -281,8 +281,13 @@ class SceneConfig:
     obstacle_grey_level: int = 128  # grey images: a pixel darker than this is an obstacle (ours)
     houseexpo_split_sizes: tuple[int, int, int] = (61, 18, 21)  # train, test, val plans (ours)
     houseexpo_crop_margin: int = 1  # obstacle cells kept around a plan's navigable area (ours)
-    procgen_height: int = 128  # rows of a procedural house grid, 10.24 m at 0.08 m (ours)
-    procgen_width: int = 128  # columns of a procedural house grid (ours)
+    # Rows x columns of each procedural family's grid (ours): 128 cells are 10.24 m at 0.08 m; the
+    # large family's 160 (12.8 m) is the harder test condition (docs/design/scenes.md).
+    procgen_shapes: tuple[tuple[str, tuple[int, int]], ...] = (
+        ("procgen", (128, 128)),
+        ("transfer", (128, 128)),
+        ("large", (160, 160)),
+    )
     # First seed of each split; a split's scene i uses seed first + i, so splits are disjoint
     # for fewer than 500 million scenes each (ours).
     procgen_first_seeds: tuple[tuple[str, int], ...] = (
@@ -290,8 +295,16 @@ class SceneConfig:
         ("procgen/val", 500_000_000),
         ("procgen/test", 1_000_000_000),
         ("transfer/test", 1_500_000_000),
+        ("large/test", 2_000_000_000),
     )
     open_area_clearance: float = 0.6  # statistics: free cells this far from walls form "open areas" (ours)
+
+    def procgen_shape(self, family: str) -> tuple[int, int]:
+        """(rows, columns) of a procedural family's grid."""
+        table = dict(self.procgen_shapes)
+        if family not in table:
+            raise ValueError(f"no grid shape for procedural family {family!r}; use one of {', '.join(table)}")
+        return table[family]
 
     def first_seed(self, family: str, split: str) -> int:
         table = dict(self.procgen_first_seeds)
@@ -316,10 +329,9 @@ class SceneConfig:
             self.houseexpo_crop_margin >= 0,
             f"houseexpo_crop_margin must be >= 0, got {self.houseexpo_crop_margin}",
         )
-        _require(
-            self.procgen_height >= 16 and self.procgen_width >= 16,
-            f"procgen grids must be at least 16 x 16 cells, got {self.procgen_height} x {self.procgen_width}",
-        )
+        for family, (height, width) in self.procgen_shapes:
+            _require(height >= 16 and width >= 16,
+                     f"procgen grids must be at least 16 x 16 cells, got {height} x {width} for {family}")
         return self
 
 
@@ -387,6 +399,14 @@ class ProcgenConfig:
             island_size_max=1.6,
             island_wall_margin=0.9,
         )
+
+    @classmethod
+    def large(cls) -> ProcgenConfig:
+        """The large family (test only): the procgen family's style on a grid of 1.56 times the
+        area (160 x 160 cells, ``SceneConfig.procgen_shapes``) with more furniture per room: the
+        harder test condition, where the occant planner with a fixed camera succeeds on about
+        two thirds of the episodes (docs/design/scenes.md has the measurements that chose it)."""
+        return cls(clutter_pieces_per_room=6, clutter_probability=0.7)
 
     def validate(self) -> ProcgenConfig:
         _require(

@@ -2,7 +2,9 @@
 
 Scene families (``SceneConfig``): ``houseexpo`` (real plans; train / val / test), ``procgen``
 (procedural houses; train / val / test seeds disjoint) and ``transfer`` (a second, open-plan
-procedural style, test only, for transfer without fine-tuning). Episodes come from a saved
+procedural style, test only, for transfer without fine-tuning) and ``large`` (the procgen style
+on a grid four times the area with more rooms and clutter, test only: the harder test
+condition). Episodes come from a saved
 evaluation set (``episode_set=``) or are sampled on the scenes from a seed.
 """
 
@@ -14,9 +16,9 @@ import numbers
 from jaxcam import episodes as episode_module
 from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig, WorldConfig
 from jaxcam.env import EnvConfig, EnvParams, MultiON
-from jaxcam.scenes import SceneBank, houseexpo, make_bank, procgen_split
+from jaxcam.scenes import PROCGEN_FAMILIES, SceneBank, houseexpo, make_bank, procgen_split
 
-FAMILIES = ("houseexpo", "procgen", "transfer")
+FAMILIES = ("houseexpo", "procgen", "transfer", "large")  # new families go last: seeds derive from the index
 DEFAULT_PROCEDURAL_SCENES = 64  # scenes of a procedural split when not told (ours)
 BANK_MULTIPLE = 8  # bank shapes are rounded up to this many cells (ours)
 
@@ -30,7 +32,7 @@ def load_scenes(family: str = "houseexpo", split: str = "train", num_scenes: int
         if num_scenes is not None:
             scenes = scenes[:num_scenes]
         return make_bank(scenes, multiple=BANK_MULTIPLE)
-    if family in ("procgen", "transfer"):
+    if family in PROCGEN_FAMILIES:
         return procgen_split(split, num_scenes or DEFAULT_PROCEDURAL_SCENES, family=family, world=world)
     raise ValueError(f"unknown scene family {family!r}; use one of {', '.join(FAMILIES)}")
 

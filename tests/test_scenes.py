@@ -325,7 +325,7 @@ def test_procgen_split_bank_names_and_extent(transfer_houses):
     np.testing.assert_array_equal(scene.occupancy, np.asarray(bank.occupancy[3]))
 
 
-def test_split_seeds_are_disjoint_and_transfer_is_test_only():
+def test_split_seeds_are_disjoint_and_transfer_and_large_are_test_only():
     seeds = {
         (family, split): set(scenes.split_seeds(family, split, 1000).tolist())
         for family, split in [
@@ -333,12 +333,15 @@ def test_split_seeds_are_disjoint_and_transfer_is_test_only():
             ("procgen", "val"),
             ("procgen", "test"),
             ("transfer", "test"),
+            ("large", "test"),
         ]
     }
     for first, second in itertools.combinations(seeds.values(), 2):
         assert not first & second
     with pytest.raises(ValueError, match="test only"):
         scenes.split_seeds("transfer", "train", 10)
+    with pytest.raises(ValueError, match="large family is test only"):
+        scenes.split_seeds("large", "val", 10)
     with pytest.raises(ValueError, match="unknown procedural family"):
         scenes.split_seeds("gibson", "test", 10)
     with pytest.raises(ValueError, match="overlap"):

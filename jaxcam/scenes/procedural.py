@@ -46,7 +46,8 @@ from jaxcam.config import ProcgenConfig, SceneConfig, WorldConfig
 from jaxcam.grid import navigable_cells
 from jaxcam.scenes.bank import SceneBank
 
-PROCGEN_FAMILIES = {"procgen": ProcgenConfig(), "transfer": ProcgenConfig.open_plan()}
+PROCGEN_FAMILIES = {"procgen": ProcgenConfig(), "transfer": ProcgenConfig.open_plan(), "large": ProcgenConfig.large()}
+TEST_ONLY_FAMILIES = ("transfer", "large")  # families with no train or val split
 
 
 class _Cells(NamedTuple):
@@ -507,11 +508,11 @@ def procgen(
     """``num_scenes`` houses from one key as a ``SceneBank`` (and the ``HouseLayout`` if asked),
     at the world's cell size and agent radius.
 
-    height/width default to ``SceneConfig.procgen_height``/``procgen_width`` (128 cells).
+    height/width default to the procgen family's (``SceneConfig.procgen_shapes``, 128 cells).
     """
-    scene_config = SceneConfig()
-    height = scene_config.procgen_height if height is None else height
-    width = scene_config.procgen_width if width is None else width
+    default_height, default_width = SceneConfig().procgen_shape("procgen")
+    height = default_height if height is None else height
+    width = default_width if width is None else width
     if int(num_scenes) < 1:
         raise ValueError(f"num_scenes must be >= 1, got {num_scenes}")
     keys = jax.random.split(key, int(num_scenes))
@@ -526,8 +527,8 @@ def split_seeds(
     """uint32[S]: the seeds of the first ``num_scenes`` scenes of a family's split."""
     if family not in PROCGEN_FAMILIES:
         raise ValueError(f"unknown procedural family {family!r}; use one of {', '.join(PROCGEN_FAMILIES)}")
-    if family == "transfer" and split != "test":
-        raise ValueError(f"the transfer family is test only (no {split!r} split); use split='test'")
+    if family in TEST_ONLY_FAMILIES and split != "test":
+        raise ValueError(f"the {family} family is test only (no {split!r} split); use split='test'")
     first = scene_config.first_seed(family, split)
     firsts = sorted(seed for _, seed in scene_config.procgen_first_seeds)
     following = [seed for seed in firsts if seed > first]
@@ -564,9 +565,9 @@ def procgen_split(
     """
     seeds = split_seeds(family, split, num_scenes)
     config = PROCGEN_FAMILIES[family] if config is None else config
-    scene_config = SceneConfig()
-    height = scene_config.procgen_height if height is None else height
-    width = scene_config.procgen_width if width is None else width
+    default_height, default_width = SceneConfig().procgen_shape(family)
+    height = default_height if height is None else height
+    width = default_width if width is None else width
     occupancy, navigable, layout = generate_houses(
         _keys_from_seeds(jnp.asarray(seeds)), height, width, config, world
     )
