@@ -32,6 +32,17 @@ class WorldConfig:
     forward_step: float = 0.25  # metres per FORWARD
     heading_step_degrees: float = 30.0  # TURN_* and TURN_CAMERA_* angle; headings are multiples
     step_budget: int = 500  # steps per episode (paper, Suppl. G)
+    # Actuation noise (the paper's future work; off by default, ours): every step draws a forward error
+    # e_f ~ N(0, forward_noise) metres and a turn error e_t ~ N(0, turn_noise_degrees); a FORWARD moves
+    # forward_step + e_f along the body heading + e_t. The grid keeps headings on the lattice, so there the
+    # turn error bends the forward move; the MJX embodiment also adds it to the turns' yaw targets.
+    forward_noise: float = 0.0
+    turn_noise_degrees: float = 0.0
+
+    @property
+    def actuation_noise(self) -> bool:
+        """True where either actuation error is drawn (static: noiseless steps draw nothing)."""
+        return self.forward_noise > 0 or self.turn_noise_degrees > 0
 
     @property
     def heading_count(self) -> int:
@@ -48,6 +59,11 @@ class WorldConfig:
             f"heading_step_degrees must divide 360, got {self.heading_step_degrees}; use e.g. 30",
         )
         _require(self.step_budget > 0, f"step_budget must be > 0, got {self.step_budget}")
+        _require(0 <= self.forward_noise < self.forward_step,
+                 f"forward_noise must be in [0, forward_step) metres, got {self.forward_noise}; 0 turns it off")
+        _require(0 <= self.turn_noise_degrees < self.heading_step_degrees / 2,
+                 f"turn_noise_degrees must be in [0, {self.heading_step_degrees / 2}) (half a heading step), got "
+                 f"{self.turn_noise_degrees}; 0 turns it off")
 
 
 @dataclass(frozen=True)
@@ -64,6 +80,7 @@ class SensorConfig:
     goal_radius: float = 0.15  # metres, goal cylinder radius (ours)
     goal_height: float = 1.0  # metres, goal cylinder height (ours)
     render_distance: float = 10.0  # metres the RGB image sees walls out to; beyond is fog (ours)
+    depth_noise: float = 0.0  # metres: std of Gaussian noise on each depth reading that hit a wall; 0 = off (ours)
 
     @property
     def num_rays(self) -> int:
@@ -93,6 +110,7 @@ class SensorConfig:
             f"render_distance ({self.render_distance}) must be >= max_depth ({self.max_depth}); "
             "the depth channel is rendered from the same rays",
         )
+        _require(self.depth_noise >= 0, f"depth_noise must be >= 0 metres, got {self.depth_noise}; 0 turns it off")
 
 
 MAPPERS = ("depth", "anticipated", "noisy")
@@ -112,6 +130,7 @@ class MapConfig:
     noise_false_negative: float = 0.15  # `noisy`: share of anticipated obstacle cells dropped (ours)
     noise_false_positive: float = 0.05  # `noisy`: share of anticipated free cells made obstacles (ours)
     noise_blob_cells: int = 4  # `noisy`: size in cells of the correlated noise blobs (ours)
+    pose_noise: float = 0.0  # metres: std per axis of the position error the mapper registers with; 0 = off (ours)
 
     def validate(self) -> None:
         _require(self.mapper in MAPPERS, f"mapper must be one of {MAPPERS}, got {self.mapper!r}")
@@ -136,6 +155,7 @@ class MapConfig:
             value = getattr(self, name)
             _require(0.0 <= value <= 1.0, f"{name} must be in [0, 1], got {value}")
         _require(self.noise_blob_cells >= 1, f"noise_blob_cells must be >= 1, got {self.noise_blob_cells}")
+        _require(self.pose_noise >= 0, f"pose_noise must be >= 0 metres, got {self.pose_noise}; 0 turns it off")
 
 
 @dataclass(frozen=True)
@@ -257,6 +277,43 @@ class CoreConfig:
 
     def replace(self, **changes) -> CoreConfig:
         return dataclasses.replace(self, **changes)
+
+
+EMBODIMENTS = ("grid", "mjx")
+GOAL_SHAPES = ("capsule", "box")
+
+
+@dataclass(frozen=True)
+class MjxConfig:
+    """The MuJoCo-MJX embodiment and scene export (``jaxcam.mjx``); all (ours).
+
+    A planar base (slide x, slide y, hinge yaw, a sphere of ``agent_radius``) and a camera on a pan
+    hinge, each joint under a position servo of natural frequency ``servo_frequency`` and critical
+    damping; one env step sets the servo targets and runs ``substeps`` physics steps.
+    """
+
+    timestep: float = 0.01  # seconds per physics step
+    substeps: int = 16  # physics steps per env step (0.16 s: the servos settle to about 1 %)
+    servo_frequency: float = 40.0  # rad/s of every position servo (kp = inertia * frequency^2)
+    base_mass: float = 1.0  # kg of the base (and its yaw inertia in kg m^2, through the armature)
+    camera_inertia: float = 0.01  # kg m^2 about the pan axis
+    collision_fraction: float = 0.5  # a FORWARD that travels less than this share of its step collided
+    max_boxes: int = 4096  # wall boxes a scene may export to: larger scenes are refused, not exported slowly
+    max_cells: int = 1_000_000  # cells a scene may have to be exported
+    max_contacts: int = 8  # nearest wall boxes the contact solver sees per physics step (broadphase)
+    goal_shape: str = "capsule"  # one of GOAL_SHAPES (mjx.ray skips cylinders)
+
+    def validate(self) -> MjxConfig:
+        for name in ("timestep", "servo_frequency", "base_mass", "camera_inertia"):
+            _require(getattr(self, name) > 0, f"mjx.{name} must be > 0, got {getattr(self, name)}")
+        _require(self.substeps >= 1, f"mjx.substeps must be >= 1, got {self.substeps}")
+        _require(0 < self.collision_fraction < 1, f"mjx.collision_fraction must be in (0, 1), got "
+                                                   f"{self.collision_fraction}")
+        for name in ("max_boxes", "max_cells", "max_contacts"):
+            _require(getattr(self, name) >= 1, f"mjx.{name} must be >= 1, got {getattr(self, name)}")
+        _require(self.goal_shape in GOAL_SHAPES, f"mjx.goal_shape must be one of {GOAL_SHAPES}, got "
+                                                 f"{self.goal_shape!r}")
+        return self
 
 
 def heading_radians(heading_index, config: WorldConfig):

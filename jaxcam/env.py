@@ -30,13 +30,15 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxcam import heuristic, kinematics, mapping, sensors, spaces
-from jaxcam.config import CoreConfig, EpisodeConfig, _require, heading_radians
+from jaxcam.config import EMBODIMENTS, CoreConfig, EpisodeConfig, MjxConfig, _require, heading_radians
+from jaxcam.embodiment import make_embodiment
 from jaxcam.episodes import EpisodeBank, cell_centres
 from jaxcam.metrics import EpisodeMetrics, episode_metrics
 from jaxcam.rewards import angle_between, angle_to_point, camera_reward, navigation_reward
 from jaxcam.scenes.bank import SceneBank
 
 REWARDS = ("joint", "camera", "navigation")
+MOVE_KEY, SENSE_KEY = 1, 2  # fold_in tags of a step's key for the embodiment's and the sensors' noise
 
 
 @dataclass(frozen=True)
@@ -49,10 +51,15 @@ class EnvConfig:
     observe_object_map: bool = False  # egocentric map of the goals seen so far (MultiON agent)
     reward: str = "joint"  # which reward (paper Sec. 3.3) `step` returns: joint (sum), camera, navigation
     auto_reset: bool = True  # start a new random episode when one ends (training)
+    embodiment: str = "grid"  # one of EMBODIMENTS: the exact grid world, or the MuJoCo-MJX base (jaxcam.embodiment)
+    mjx: MjxConfig = field(default_factory=MjxConfig)  # the MJX embodiment's physics (embodiment "mjx" only)
 
     def validate(self) -> EnvConfig:
         self.core.validate()
         self.episode.validate()
+        self.mjx.validate()
+        _require(self.embodiment in EMBODIMENTS,
+                 f"embodiment must be one of {EMBODIMENTS}, got {self.embodiment!r}")
         _require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
         return self
 
@@ -72,6 +79,7 @@ class EnvParams:
     step_penalty: float = 0.01  # MultiON (ref)
     goal_reward: float = 3.0  # per goal found (ref)
     finish_reward: float = 3.0  # on finishing (ref)
+    embodiment: Any = None  # the embodiment's device data (MJX: the physics model and every scene's wall boxes)
 
 
 @struct.dataclass
@@ -93,6 +101,7 @@ class EnvState:
     heuristic: heuristic.HeuristicResult  # its target_point is the next step's heuristic target
     previous_action: jax.Array  # int32[2] (navigation, camera)
     mapper_key: jax.Array  # PRNG key of the episode: the noisy mapper's errors stay put within it
+    body: Any = ()  # the embodiment's own state (grid: nothing; MJX: joint positions, velocities, energy)
 
 
 @struct.dataclass
@@ -113,6 +122,7 @@ class Transition:
     heuristic_angle_after: jax.Array  # radians, camera to the same target point, after the move
     previous_explored_area: jax.Array
     all_goals_seen: jax.Array  # of the episode that ended
+    embodiment_info: dict  # the embodiment's metrics of the episode that ended (MJX: camera_energy)
 
 
 class MultiON:
@@ -120,6 +130,7 @@ class MultiON:
 
     def __init__(self, config: EnvConfig = EnvConfig()):
         self.config = config.validate()
+        self.embodiment = make_embodiment(config.embodiment, config)
 
     # ------------------------------------------------------------------ gymnax surface
     @property
@@ -161,7 +172,7 @@ class MultiON:
     def reset_to_episode(self, key: jax.Array, params: EnvParams, episode_index) -> tuple[dict, EnvState]:
         """Start episode ``episode_index`` of the bank (evaluation sweeps use this)."""
         state = self._blank_state(params, jnp.asarray(episode_index, jnp.int32), key)
-        state = self._sense(state, params)
+        state = self._sense(state, params, key)
         heuristic_result = heuristic.heuristic_direction(state.global_map, state.pose, kinematics.FORWARD,
                                                          self.config.core)
         state = state.replace(heuristic=heuristic_result,
@@ -187,9 +198,13 @@ class MultiON:
         world = config.core.world
         action = jnp.asarray(action, jnp.int32)
         navigation_action, camera_action = action[0], action[1]
-        occupancy = params.scenes.occupancy[params.episodes.scene_index[state.episode_index]]
-        pose, collided, motor_moved = kinematics.step_pose(occupancy, state.pose, navigation_action, camera_action,
-                                                           world)
+        scene_index = params.episodes.scene_index[state.episode_index]
+        occupancy = params.scenes.occupancy[scene_index]
+        # The embodiment's randomness (actuation noise) comes from a key of its own, so that the
+        # auto-reset's draws below are those of a noiseless step.
+        movement = self.embodiment.move(jax.random.fold_in(key, MOVE_KEY), occupancy, scene_index, state.body,
+                                        state.pose, navigation_action, camera_action, params.embodiment)
+        pose, collided, motor_moved = movement.pose, movement.collided, movement.motor_moved
         # The heuristic target was fixed before the step (Eq. 1 as the reference computes it):
         # measured on the moved pose, before an auto-reset swaps in the next episode's start.
         angle_after = angle_to_point(pose.position, heading_radians(pose.camera_heading.astype(jnp.float32), world),
@@ -226,14 +241,14 @@ class MultiON:
         moved = state.replace(
             pose=pose, time=time, goal_index=goal_index, goal_distance=next_goal_distance, path_length=path_length,
             path_length_at_found=path_length_at_found, motor_steps=motor_steps,
-            previous_action=action,
+            previous_action=action, body=movement.body,
         )
         if config.auto_reset:
             episode_key, mapper_key = jax.random.split(key)
             next_episode = jax.random.randint(episode_key, (), 0, params.episodes.num_episodes, dtype=jnp.int32)
             blank = self._blank_state(params, next_episode, mapper_key)
             moved = jax.tree_util.tree_map(lambda fresh, current: jnp.where(done, fresh, current), blank, moved)
-        sensed = self._sense(moved, params)
+        sensed = self._sense(moved, params, key)
         transition = Transition(
             navigation_reward=reward,
             motor_moved=motor_moved,
@@ -249,6 +264,7 @@ class MultiON:
             heuristic_angle_after=angle_after,
             previous_explored_area=state.explored_area,
             all_goals_seen=jnp.all(state.goals_seen),
+            embodiment_info=self.embodiment.episode_info(movement.body),
         )
         return sensed, transition
 
@@ -290,7 +306,7 @@ class MultiON:
             "all_goals_seen_at_end": transition.all_goals_seen,
             "explored_area": state.explored_area,
             "all_goals_seen": jnp.all(state.goals_seen),
-        }
+        } | transition.embodiment_info
         reward = rewards[self.config.reward]
         return self.observation(state, params), state, reward, transition.terminated, transition.truncated, info
 
@@ -369,16 +385,25 @@ class MultiON:
             heuristic=heuristic.empty_result(self.config.core),
             previous_action=jnp.zeros(2, jnp.int32),
             mapper_key=mapper_key,
+            body=self.embodiment.initial_body(pose, params.embodiment),
         )
 
-    def _sense(self, state: EnvState, params: EnvParams) -> EnvState:
-        """Depth scan, mapping and goal visibility from the state's pose."""
+    def _sense(self, state: EnvState, params: EnvParams, key: jax.Array) -> EnvState:
+        """Depth scan, mapping and goal visibility from the state's pose.
+
+        ``key`` draws the depth noise and the mapper's pose noise, only where they are on
+        (``SensorConfig.depth_noise``, ``MapConfig.pose_noise``): noiseless sensing draws nothing.
+        """
         core = self.config.core
         episode = state.episode_index
         occupancy = params.scenes.occupancy[params.episodes.scene_index[episode]]
         depths = sensors.depth_scan(occupancy, state.pose, core)
+        depth_key, pose_key = jax.random.split(jax.random.fold_in(key, SENSE_KEY))
+        if core.sensor.depth_noise > 0:
+            depths = sensors.noisy_depths(depths, depth_key, core.sensor)
+        offset = mapping.registration_offset(pose_key, core) if core.map.pose_noise > 0 else None
         global_map, gain = mapping.update_global_map_with_gain(occupancy, state.global_map, state.pose, depths,
-                                                               state.mapper_key, core)
+                                                               state.mapper_key, core, offset)
         goal_positions = cell_centres(params.episodes.goal_cells[episode], core.world.cell_size)
         visible = sensors.object_visibility(occupancy, state.pose, goal_positions, core)
         return state.replace(global_map=global_map, explored_area=state.explored_area + gain,

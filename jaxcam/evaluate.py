@@ -37,10 +37,27 @@ from jaxcam.agents import (
     camera_action,
     initial_camera_state,
 )
-from jaxcam.config import FOUND_RULES, AgentConfig, WorldConfig
+from jaxcam.config import EMBODIMENTS, FOUND_RULES, AgentConfig, WorldConfig
 from jaxcam.registry import FAMILIES, make
 
 METRICS = ("success", "progress", "spl", "ppl", "motor_use")
+# CLI options of the noise fields (registry.NOISE_FIELDS), shared with experiments.planner_table.
+NOISE_OPTIONS = (
+    ("--forward-noise", "actuation: std in metres of each FORWARD's length error (WorldConfig.forward_noise)"),
+    ("--turn-noise-degrees", "actuation: std in degrees of each step's heading error (WorldConfig.turn_noise_degrees)"),
+    ("--depth-noise", "std in metres of the noise on each depth reading (SensorConfig.depth_noise)"),
+    ("--pose-noise", "std in metres per axis of the mapper's position error (MapConfig.pose_noise)"),
+)
+
+
+def noise_of_arguments(arguments) -> dict:
+    """The noise options of parsed arguments that are on, as ``registry.make`` keywords."""
+    noise = {option[2:].replace("-", "_"): getattr(arguments, option[2:].replace("-", "_"))
+             for option, _ in NOISE_OPTIONS}
+    for name, value in noise.items():
+        if not value >= 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {value}; 0 turns it off")
+    return {name: value for name, value in noise.items() if value > 0}
 DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 
 
@@ -54,14 +71,16 @@ def episode_set_for(family: str, split: str, num_goals: int):
 
 
 def build(agent: Agent, family: str, split: str, episode_set, agent_config: AgentConfig, progress: bool = False,
-          observe_rgbd: bool = False, found_rule: str = "oracle"):
+          observe_rgbd: bool = False, found_rule: str = "oracle", embodiment: str = "grid", noise: dict | None = None):
     """The planner env of an agent on an episode set, and its params: one episode per env, no
     auto-reset, the camera reward. ``agent_config`` is the planner's (a trained camera is
     scored with the one it was trained with); ``observe_rgbd`` renders the RGB-D image too
-    (pictures: ``jaxcam.viz``); ``found_rule`` who calls FOUND (``EpisodeConfig.found_rule``)."""
+    (pictures: ``jaxcam.viz``); ``found_rule`` who calls FOUND (``EpisodeConfig.found_rule``);
+    ``embodiment`` the move step ("grid" or "mjx", ``EnvConfig.embodiment``); ``noise`` the noise
+    options of ``registry.make`` (``registry.NOISE_FIELDS``; None: none)."""
     env, params = make(family=family, split=split, num_goals=episode_set.num_goals, mapper=MAPPER_OF[agent.navigation],
                        episode_set=episode_set, auto_reset=False, reward="camera", progress=progress,
-                       observe_rgbd=observe_rgbd, found_rule=found_rule)
+                       observe_rgbd=observe_rgbd, found_rule=found_rule, embodiment=embodiment, **(noise or {}))
     return PlannerCameraEnv(env, agent.navigation, agent_config), params
 
 
@@ -113,7 +132,8 @@ def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
     def one_episode(params, episode_index, key, camera_params):
         observation, state, camera_state, run_key = start_episode(wrapped, camera, params, episode_index, key)
         zero = jnp.zeros((), jnp.float32)
-        record = {name: zero for name in METRICS} | {"episode_length": jnp.zeros((), jnp.int32)}
+        extra_metrics = wrapped.env.embodiment.metrics  # e.g. the MJX camera motor's energy
+        record = {name: zero for name in METRICS + extra_metrics} | {"episode_length": jnp.zeros((), jnp.int32)}
         camera_return = zero
         carry = (observation, state, camera_state, jnp.bool_(False), record, camera_return, state.env.explored_area,
                  jnp.all(state.env.goals_seen))
@@ -147,11 +167,14 @@ class Evaluator:
 
     def __init__(self, agent: Agent, family: str, split: str, episode_set, num_steps: int | None = None,
                  batch_size: int = 1024, *, agent_config: AgentConfig, camera: CameraPolicy | None = None,
-                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str = "oracle"):
+                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str = "oracle",
+                 embodiment: str = "grid", noise: dict | None = None):
         self.agent, self.family, self.split, self.episode_set = agent, family, split, episode_set
         self.mesh = mesh if mesh is not None and mesh.devices.size > 1 else None
-        self.found_rule = found_rule
-        self.wrapped, self.params = build(agent, family, split, episode_set, agent_config, found_rule=found_rule)
+        self.found_rule, self.embodiment = found_rule, embodiment
+        self.noise = {name: value for name, value in (noise or {}).items() if value}
+        self.wrapped, self.params = build(agent, family, split, episode_set, agent_config, found_rule=found_rule,
+                                          embodiment=embodiment, noise=self.noise)
         world = self.wrapped.config.core.world
         # None: the episode's own budget (WorldConfig.step_budget), after which the env truncates.
         self.num_steps = world.step_budget if num_steps is None else num_steps
@@ -192,6 +215,8 @@ class Evaluator:
                             seconds)
         summary["device"] = jax.devices()[0].device_kind  # seconds mean little without it
         summary["found_rule"] = self.found_rule
+        if self.embodiment != "grid" or self.noise:  # grid rows without noise stay as they were
+            summary["embodiment"], summary["noise"] = self.embodiment, self.noise
         return summary
 
 
@@ -208,6 +233,9 @@ def summarise(name, family, split, episode_set, seeds, num_steps, records, curve
         per_seed = record[metric].mean(axis=1) * 100.0
         summary[metric] = float(per_seed.mean())
         summary[f"{metric}_std"] = float(per_seed.std())
+    for metric in set(record) - set(METRICS) - {"camera_return", "episode_length"}:  # an embodiment's own
+        per_seed = record[metric].mean(axis=1)
+        summary[metric], summary[f"{metric}_std"] = float(per_seed.mean()), float(per_seed.std())
     per_seed_return = record["camera_return"].mean(axis=1)
     summary["camera_return"], summary["camera_return_std"] = float(per_seed_return.mean()), float(per_seed_return.std())
     # Success within a budget of b steps = success by step b (episodes end on success).
@@ -227,22 +255,34 @@ def summarise(name, family, split, episode_set, seeds, num_steps, records, curve
 def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS,
                    num_steps: int | None = None, batch_size: int = 1024, *, agent_config: AgentConfig,
                    camera: CameraPolicy | None = None, progress: bool = True, name: str | None = None,
-                   mesh=None, found_rule: str = "oracle") -> dict:
+                   mesh=None, found_rule: str = "oracle", embodiment: str = "grid", noise: dict | None = None) -> dict:
     """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict.
     ``num_steps`` None: the step budget of the env's world config. ``mesh``
     (``jaxcam.distributed.make_mesh``) spreads each chunk's episodes over its devices. ``found_rule``:
-    who calls FOUND (``EpisodeConfig.found_rule``)."""
+    who calls FOUND (``EpisodeConfig.found_rule``); ``embodiment``, ``noise``: see ``build``."""
     return Evaluator(agent, family, split, episode_set, num_steps, batch_size, agent_config=agent_config,
-                     camera=camera, progress=progress, name=name, mesh=mesh, found_rule=found_rule)(seeds)
+                     camera=camera, progress=progress, name=name, mesh=mesh, found_rule=found_rule,
+                     embodiment=embodiment, noise=noise)(seeds)
 
 
 def one_line(summary: dict) -> str:
+    energy = f" camera energy {summary['camera_energy']:.2f} J" if "camera_energy" in summary else ""
     return (f"SPL {summary['spl']:.1f} PPL {summary['ppl']:.1f} success {summary['success']:.1f} "
-            f"progress {summary['progress']:.1f} motor {summary['motor_use']:.1f}% ({summary['seconds']:.1f} s)")
+            f"progress {summary['progress']:.1f} motor {summary['motor_use']:.1f}%{energy} "
+            f"({summary['seconds']:.1f} s)")
+
+
+def condition(summary: dict) -> str:
+    """'grid' or 'mjx', with the noise options that were on (a table's setting column)."""
+    noise = ", ".join(f"{name} {value:g}" for name, value in summary.get("noise", {}).items())
+    return summary.get("embodiment", "grid") + (f" ({noise})" if noise else "")
 
 
 def markdown_table(summaries, device_column: bool = False) -> str:
     lines = ["| agent | SPL | PPL | Success | Progress | motor use | camera return |", "|---|---|---|---|---|---|---|"]
+    settings = any("embodiment" in s for s in summaries)  # rows of another embodiment or with noise
+    if settings:
+        lines = [lines[0] + " setting | camera energy (J) |", lines[1] + "---|---|"]
     if device_column:
         lines = [lines[0] + " device |", lines[1] + "---|"]
     for s in summaries:
@@ -250,6 +290,9 @@ def markdown_table(summaries, device_column: bool = False) -> str:
                                                                           "motor_use")]
         # Rows made before the camera return was recorded have none.
         cells.append(f"{s['camera_return']:.1f} ± {s['camera_return_std']:.1f}" if "camera_return" in s else "-")
+        if settings:
+            cells.append(condition(s))
+            cells.append(f"{s['camera_energy']:.2f} ± {s['camera_energy_std']:.2f}" if "camera_energy" in s else "-")
         if device_column:
             cells.append(s.get("device", "-"))
         lines.append(f"| {s['agent']} | " + " | ".join(cells) + " |")
@@ -305,6 +348,11 @@ def parse_arguments(argv=None):
                         help="who calls FOUND: oracle (automatic within 1.5 m, the paper) or agent (the planner "
                              "calls it once its path to the seen goal is under 0.4 m; a call farther than 1.5 m "
                              "fails the episode; the reference code) (default oracle)")
+    parser.add_argument("--embodiment", default="grid", choices=EMBODIMENTS,
+                        help="the move step: grid (exact grid kinematics, the default) or mjx (a MuJoCo-MJX base "
+                             "with a panning camera; needs pip install jaxcam[mjx]; reports the camera motor's energy)")
+    for option, help_text in NOISE_OPTIONS:
+        parser.add_argument(option, type=float, default=0.0, help=help_text + " (default 0: off)")
     parser.add_argument("--out", default=None, help="write OUT.md and OUT.json (default: print only)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
@@ -348,6 +396,11 @@ def main(argv=None) -> int:
     command = "python -m jaxcam.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         validate_arguments(arguments)
+        noise = noise_of_arguments(arguments)
+        if arguments.embodiment == "mjx":
+            from jaxcam.mjx import require
+
+            require()  # before anything is built: without the extra, one line naming it
         agents = [Agent.parse(text) for text in arguments.agents]
         episode_set = episode_set_of_arguments(arguments)
         mesh = distributed.make_mesh(arguments.devices)
@@ -367,7 +420,8 @@ def main(argv=None) -> int:
                                      arguments.steps, arguments.batch_size, agent_config=AgentConfig(),
                                      progress=not arguments.no_progress,
                                      camera=camera if agent.learned else None, name=name if agent.learned else None,
-                                     mesh=mesh, found_rule=arguments.found_rule)
+                                     mesh=mesh, found_rule=arguments.found_rule, embodiment=arguments.embodiment,
+                                     noise=noise)
             if agent.learned:
                 summary["checkpoint"] = arguments.checkpoint
             summaries.append(summary)

@@ -209,12 +209,23 @@ def is_clear_segment(
     return inside & ~jnp.any(obstacle & touching)
 
 
+NOISE_CLIP = 3.0  # actuation errors are clipped to this many standard deviations (bounds the collision window)
+
+
+def actuation_errors(key: jax.Array, world_config: WorldConfig) -> jax.Array:
+    """float32[2]: one step's (forward error in metres, turn error in radians), drawn from N(0, scale)
+    per ``WorldConfig.forward_noise`` / ``turn_noise_degrees`` and clipped to ``NOISE_CLIP`` scales."""
+    scale = jnp.array([world_config.forward_noise, math.radians(world_config.turn_noise_degrees)], jnp.float32)
+    return jnp.clip(jax.random.normal(key, (2,), jnp.float32), -NOISE_CLIP, NOISE_CLIP) * scale
+
+
 def step_pose(
     occupancy: jax.Array,
     pose: Pose,
     navigation_action: jax.Array,
     camera_action: jax.Array,
     world_config: WorldConfig,
+    errors: jax.Array | None = None,
 ) -> tuple[Pose, jax.Array, jax.Array]:
     """Apply one joint action (``WorldConfig``). Returns (new pose, collided bool[], motor_moved bool[]).
 
@@ -223,15 +234,24 @@ def step_pose(
     step (+/-). The camera action turns the camera's world heading (KEEP holds it), independent
     of the body. ``motor_moved`` is True iff the camera's heading relative to the body changed;
     the relative angle wraps (no joint limit). Action values outside the defined ones neither
-    move nor turn anything (jit code cannot raise on traced values).
+    move nor turn anything (jit code cannot raise on traced values). ``errors`` (float32[2] from
+    ``actuation_errors``, None = exact): a FORWARD then moves ``forward_step + errors[0]`` along the
+    body heading turned by ``errors[1]``; headings stay on the lattice.
     """
     heading_count = world_config.heading_count
     navigation_action = jnp.asarray(navigation_action, dtype=jnp.int32)
     camera_action = jnp.asarray(camera_action, dtype=jnp.int32)
 
-    target = pose.position + world_config.forward_step * heading_unit_vector(pose.body_heading, world_config)
+    if errors is None:
+        target = pose.position + world_config.forward_step * heading_unit_vector(pose.body_heading, world_config)
+        max_length = None
+    else:
+        angle = heading_radians(pose.body_heading.astype(jnp.float32), world_config) + errors[1]
+        length = jnp.maximum(world_config.forward_step + errors[0], 0.0)
+        target = pose.position + length * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+        max_length = world_config.forward_step + NOISE_CLIP * world_config.forward_noise
     wants_forward = navigation_action == FORWARD
-    clear = is_clear_segment(occupancy, pose.position, target, world_config)
+    clear = is_clear_segment(occupancy, pose.position, target, world_config, max_length)
     moved = wants_forward & clear
     collided = wants_forward & ~clear
     position = jnp.where(moved, target, pose.position).astype(jnp.float32)

@@ -466,8 +466,22 @@ def local_observation(occupancy, pose, depths, key, config: CoreConfig):
     return values, box.origin
 
 
-def update_global_map_with_gain(occupancy, global_map, pose, depths, key, config: CoreConfig):
+def registration_offset(key, config: CoreConfig) -> jax.Array:
+    """int32[2] (rows, cols): the cells a mapper with pose noise misplaces its view by this step.
+
+    The position error is N(0, ``MapConfig.pose_noise``) metres per axis, drawn afresh each step
+    (a localisation error, not a drift), rounded to whole cells: the local observation is made at
+    the true pose and registered at the erroneous one, so the map gets shifted walls and free space.
+    """
+    error = config.map.pose_noise * jax.random.normal(key, (2,), jnp.float32)  # (x, y) metres
+    return jnp.round(error[::-1] / config.world.cell_size).astype(jnp.int32)
+
+
+def update_global_map_with_gain(occupancy, global_map, pose, depths, key, config: CoreConfig, offset=None):
     """``update_global_map`` and the area it newly explored (float32 m^2), in one pass.
+
+    ``offset`` (int32[2] rows, cols; ``registration_offset``, None = exact): the view is written
+    that many cells away from where it was seen (pose noise of the mapper).
 
     The gain equals ``explored_area(new) - explored_area(old)`` but is counted on the box
     only: reducing the whole 250 x 250 map every step costs 3 to 6 times the update (docs/design/mapping.md).
@@ -490,11 +504,16 @@ def update_global_map_with_gain(occupancy, global_map, pose, depths, key, config
             depths,
             key,
             config,
+            offset,
         )
         new_map = padded_map[:height, :width]
         gained = jnp.count_nonzero(new_map) - jnp.count_nonzero(global_map)
         return new_map, gained.astype(jnp.float32) * cell_area
     values, origin = local_observation(occupancy, pose, depths, key, config)
+    if offset is not None:
+        # dynamic_slice and dynamic_update_slice clamp the box into the grid alike, so the box
+        # read back below is the one written.
+        origin = origin + offset
     old = lax.dynamic_slice(global_map, (origin[0], origin[1]), (box_rows, box_cols))
     # The mapper's values must feed one consumer only: a second one (say, counting them)
     # makes XLA run their gather unfused, 10x slower on CPU. The gain is counted on the box

@@ -19,6 +19,8 @@ from jaxcam.scenes import SceneBank, houseexpo, make_bank, procgen_split
 FAMILIES = ("houseexpo", "procgen", "transfer")
 DEFAULT_PROCEDURAL_SCENES = 64  # scenes of a procedural split when not told (ours)
 BANK_MULTIPLE = 8  # bank shapes are rounded up to this many cells (ours)
+# The noise options of make(), each a field of the core config part it names (off by default).
+NOISE_FIELDS = {"forward_noise": "world", "turn_noise_degrees": "world", "depth_noise": "sensor", "pose_noise": "map"}
 
 
 def load_scenes(family: str = "houseexpo", split: str = "train", num_scenes: int | None = None, *,
@@ -44,6 +46,15 @@ def check_geometry(scenes: SceneBank, world: WorldConfig) -> None:
                          "(registry.load_scenes(..., world=config.core.world))")
 
 
+def with_noise(config: EnvConfig, noise: dict) -> EnvConfig:
+    """``config`` with the noise fields of ``noise`` (names of ``NOISE_FIELDS``) set in its core config."""
+    core = config.core
+    for name, value in noise.items():
+        part = NOISE_FIELDS[name]
+        core = core.replace(**{part: dataclasses.replace(getattr(core, part), **{name: value})})
+    return config.replace(core=core)
+
+
 def make(
     name: str = "MultiON",
     *,
@@ -58,6 +69,7 @@ def make(
     seed: int = 0,
     config: EnvConfig | None = None,
     progress: bool = False,
+    embodiment: str | None = None,
     **overrides,
 ) -> tuple[MultiON, EnvParams]:
     """``(env, params)`` for ``name`` (only ``"MultiON"``).
@@ -66,23 +78,31 @@ def make(
     family's split); otherwise ``num_episodes`` are sampled from ``seed``. ``found_rule``: who
     calls FOUND (``EpisodeConfig.found_rule``: "oracle" or "agent"). ``overrides`` set
     fields of ``EnvConfig`` (``observe_rgbd=True``, ``reward="camera"``, ...) or of
-    ``EnvParams`` (``turn_penalty=0.0``, ...).
+    ``EnvParams`` (``turn_penalty=0.0``, ...) or noise fields (``NOISE_FIELDS``: ``forward_noise``,
+    ``turn_noise_degrees`` of ``WorldConfig``, ``depth_noise`` of ``SensorConfig``, ``pose_noise`` of
+    ``MapConfig``). ``embodiment``: the move step (``EnvConfig.embodiment``):
+    "grid" (exact grid kinematics) or "mjx" (a MuJoCo-MJX base with a panning camera; needs
+    ``pip install jaxcam[mjx]``); None keeps the config's (default "grid").
     """
     if name != "MultiON":
         raise ValueError(f"unknown environment {name!r}; jaxcam provides 'MultiON'")
     env_fields = {f.name for f in dataclasses.fields(EnvConfig)}
-    param_fields = {f.name for f in dataclasses.fields(EnvParams)} - {"scenes", "episodes"}
-    unknown = set(overrides) - env_fields - param_fields
+    param_fields = {f.name for f in dataclasses.fields(EnvParams)} - {"scenes", "episodes", "embodiment"}
+    unknown = set(overrides) - env_fields - param_fields - set(NOISE_FIELDS)
     if unknown:
         raise ValueError(f"unknown option(s) {sorted(unknown)}; EnvConfig takes {sorted(env_fields)}, "
-                         f"EnvParams takes {sorted(param_fields)}")
+                         f"EnvParams takes {sorted(param_fields)}, the noise options are {sorted(NOISE_FIELDS)}")
     if episode_set is None and not (isinstance(num_episodes, numbers.Integral) and num_episodes >= 1):
         raise ValueError(f"num_episodes must be an int >= 1 (episodes sampled when no episode_set is given), "
                          f"got {num_episodes!r}")
     if config is None:
         config = EnvConfig(core=CoreConfig(map=MapConfig(mapper=mapper)),
                            episode=EpisodeConfig(num_goals=num_goals, found_rule=found_rule))
-    config = config.replace(**{k: v for k, v in overrides.items() if k in env_fields}).validate()
+    if embodiment is not None:
+        config = config.replace(embodiment=embodiment)
+    config = config.replace(**{k: v for k, v in overrides.items() if k in env_fields})
+    config = with_noise(config, {k: v for k, v in overrides.items() if k in NOISE_FIELDS})
+    env = MultiON(config)  # validates the config; an MJX embodiment without the extra stops here
     if episode_set is not None and not isinstance(episode_set, episode_module.EpisodeSet):
         episode_set = episode_module.EpisodeSet.load(episode_set)
     if episode_set is not None and episode_set.origin not in (None, f"{family}/{split}"):
@@ -104,6 +124,9 @@ def make(
             progress=progress,
         )
     bank = episode_module.make_bank(episode_set, fields)
-    params = EnvParams(scenes=scenes, episodes=bank, **{k: v for k, v in overrides.items() if k in param_fields})
-    return MultiON(config), params
+    embodiment_params = (env.embodiment.make_params(scenes.occupancy, scenes.cell_size)
+                         if config.embodiment == "mjx" else None)
+    params = EnvParams(scenes=scenes, episodes=bank, embodiment=embodiment_params,
+                       **{k: v for k, v in overrides.items() if k in param_fields})
+    return env, params
 

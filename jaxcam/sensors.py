@@ -250,6 +250,16 @@ def scan_angles(camera_heading, sensor_config: SensorConfig, world_config: World
     return (camera_angle + jnp.asarray(column_angle_offsets(sensor_config))).astype(jnp.float32)
 
 
+def noisy_depths(depths, key, sensor_config: SensorConfig) -> jax.Array:
+    """float32[R]: ``depths`` with N(0, ``depth_noise``) added to every reading that hit a wall
+    (below ``max_depth``), kept in [0, max_depth). Readings of nothing stay ``max_depth``: a depth
+    camera's noise is on what it measures, it does not invent a wall at the end of its range."""
+    noise = sensor_config.depth_noise * jax.random.normal(key, depths.shape, jnp.float32)
+    hit = depths < sensor_config.max_depth
+    noisy = jnp.clip(depths + noise, 0.0, jnp.nextafter(jnp.float32(sensor_config.max_depth), 0.0))
+    return jnp.where(hit, noisy, depths)
+
+
 def depth_scan(occupancy, pose: Pose, core_config: CoreConfig) -> jax.Array:
     """float32[R]: Euclidean distance along each column's ray to the first obstacle cell.
 
