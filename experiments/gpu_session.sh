@@ -2,14 +2,15 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain tables headroom foundrule
-#     benchseeds train (default: bench benchplanner benchtrain tables train)
+#     benchseeds benchmjx robustness train (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
 # come back from $OUT). The tables resume: agents already in experiments/results/table3_*.json are kept.
 # The train stage trains the runs of experiments/expo_runs.txt named in TRAIN_RUNS (default "expo-occant
 # expo-fbe"), each for at most TRAIN_LIMIT seconds: SIGINT at the limit makes jaxcam.train save a checkpoint
 # first (the checkpoint itself is too large to come back; the policy weights do, as $OUT/NAME-policy.npz).
-# tyro is not on the device machine: carry its wheels in .whl (docs/design/performance.md).
+# tyro is not on the device machine: carry its wheels in .whl (docs/design/performance.md); the benchmjx and
+# robustness stages need the mjx extra's wheels there too (docs/design/mjx.md: the pip download command).
 set -u
 # PARALLEL=1 runs the stages, and the runs of the train stage, side by side on the one GPU: the planner's
 # step is latency-bound at 128 envs, so processes fill each other's gaps; each gets MEM_FRACTION of the memory.
@@ -26,8 +27,9 @@ STAGES=${*:-bench benchplanner benchtrain tables train}
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/pack/gpu.txt"
 python -c "import jax; print('jax', jax.__version__, jax.devices())" | tee -a "$OUT/pack/gpu.txt"
 pack() {
-  cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* "$OUT/pack/results/" 2>/dev/null
-  cp experiments/results/table3_* "$OUT/pack/experiments/" 2>/dev/null
+  cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* \
+    benchmarks/results/mjx.* "$OUT/pack/results/" 2>/dev/null
+  cp experiments/results/table3_* experiments/results/robustness_* "$OUT/pack/experiments/" 2>/dev/null
   # Every run file but the weights (a several-seed run keeps each seed's in runs/NAME/seed-<s>/).
   [ -d runs ] && find runs -type f ! -name "checkpoint.npz" ! -name "policy.npz" ! -name "*.partial" \
     ! -path "*/previous-*" -exec cp --parents {} "$OUT/pack/" \;
@@ -73,7 +75,16 @@ run_stage() {
     benchseeds)
       # What N training seeds side by side cost against one (seed_cost), at the paper's 36 envs.
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.train --batches 36 --num-seeds 1 3 --num-train-episodes 64 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, tables, headroom, foundrule, benchseeds, train)" ;;
+    benchmjx)
+      # The MJX embodiment's env-steps/s against the grid's, same scenes and agent, one run.
+      stage "${BENCH_LIMIT:-300}" python -m benchmarks.mjx --batches ${MJX_BATCHES:-1024 4096 16384} --steps 8 ;;
+    robustness)
+      # occant fixed / heuristic (/ EXPO with ROBUSTNESS_CHECKPOINT) under each noise and on MJX (issue 17).
+      stage "${ROBUSTNESS_LIMIT:-540}" python -m experiments.robustness --family houseexpo --resume \
+        ${ROBUSTNESS_CHECKPOINT:+--checkpoint $ROBUSTNESS_CHECKPOINT} ${ROBUSTNESS_ARGS:-} \
+        --out experiments/results/robustness_houseexpo ;;
+    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, tables, headroom, foundrule, benchseeds, benchmjx," \
+      "robustness, train)" ;;
   esac
 }
 train_run() {

@@ -169,6 +169,8 @@ GPU_STEPS = (
     ("training runs of experiments/expo_runs.txt (GPU; then the expo-tables step)",
      "bash experiments/gpu_session.sh train"),
     ("benchmarks (GPU)", "bash experiments/gpu_session.sh bench benchtrain"),
+    ("MJX embodiment and noise rows, MJX benchmark (GPU; the mjx extra's wheels in .whl)",
+     "ROBUSTNESS_CHECKPOINT=runs/expo-occant bash experiments/gpu_session.sh benchmjx robustness"),
 )
 
 

@@ -477,6 +477,19 @@ def registration_offset(key, config: CoreConfig) -> jax.Array:
     return jnp.round(error[::-1] / config.world.cell_size).astype(jnp.int32)
 
 
+def shifted(values, offset) -> jax.Array:
+    """``values`` [R, C] moved by ``offset`` (rows, cols) within its box; what leaves the box is lost.
+
+    The view moves inside the mapper's box rather than the box on the grid, so grids no larger than
+    the box (which are padded to it) get the error too; the box has a margin around the wedge.
+    """
+    rows = jnp.arange(values.shape[0])[:, None] - offset[0]
+    cols = jnp.arange(values.shape[1])[None, :] - offset[1]
+    inside = (rows >= 0) & (rows < values.shape[0]) & (cols >= 0) & (cols < values.shape[1])
+    moved = values[jnp.clip(rows, 0, values.shape[0] - 1), jnp.clip(cols, 0, values.shape[1] - 1)]
+    return jnp.where(inside, moved, 0).astype(values.dtype)
+
+
 def update_global_map_with_gain(occupancy, global_map, pose, depths, key, config: CoreConfig, offset=None):
     """``update_global_map`` and the area it newly explored (float32 m^2), in one pass.
 
@@ -511,9 +524,7 @@ def update_global_map_with_gain(occupancy, global_map, pose, depths, key, config
         return new_map, gained.astype(jnp.float32) * cell_area
     values, origin = local_observation(occupancy, pose, depths, key, config)
     if offset is not None:
-        # dynamic_slice and dynamic_update_slice clamp the box into the grid alike, so the box
-        # read back below is the one written.
-        origin = origin + offset
+        values = shifted(values, offset)
     old = lax.dynamic_slice(global_map, (origin[0], origin[1]), (box_rows, box_cols))
     # The mapper's values must feed one consumer only: a second one (say, counting them)
     # makes XLA run their gather unfused, 10x slower on CPU. The gain is counted on the box
