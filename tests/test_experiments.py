@@ -81,3 +81,18 @@ def test_headroom_bins_episodes_by_area_and_measures_gains():
     assert rows[("occant+heuristic", 1)]["spl_gain"] == pytest.approx(30.0)
     assert rows[("occant+heuristic", 1)]["success_gain"] == pytest.approx(100.0)
     assert rows[("occant+fixed", 1)]["spl_gain"] == pytest.approx(0.0)
+
+
+def test_robustness_settings_and_a_missing_checkpoint(tmp_path, capsys):
+    import argparse
+
+    from experiments import robustness
+
+    arguments = argparse.Namespace(forward_noise=0.05, turn_noise_degrees=5.0, depth_noise=0.1, pose_noise=0.08)
+    assert robustness.setting_options("grid", arguments) == ("grid", {})
+    assert robustness.setting_options("actuation", arguments) == (
+        "grid", {"forward_noise": 0.05, "turn_noise_degrees": 5.0})
+    assert robustness.setting_options("mjx", arguments) == ("mjx", {})
+    assert robustness.main(["--settings", "grid", "--checkpoint", str(tmp_path / "missing"), "--out",
+                            str(tmp_path / "rows")]) == 2
+    assert "no training run" in capsys.readouterr().err
