@@ -183,29 +183,30 @@ def mjx_env():
 
 
 def test_mjx_pose_comes_from_the_physics_and_the_camera_motor_costs_energy(mjx_env):
-    from jaxcam.kinematics import FORWARD, KEEP, TURN_CAMERA_LEFT, TURN_LEFT
+    from jaxcam.kinematics import FORWARD, KEEP, TURN_CAMERA_LEFT, TURN_LEFT, Pose
 
     env, params = mjx_env
-    _, state = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
-    step = jax.jit(env.step)
+    embodiment = env.embodiment
+    occupancy = params.scenes.occupancy[0]
+    move = jax.jit(lambda body, pose, action: embodiment.move(jax.random.PRNGKey(0), occupancy, 0, body, pose,
+                                                             action[0], action[1], params.embodiment))
     # Face +x and drive into the east wall: the physics stops the sphere at the wall.
-    state = state.replace(pose=state.pose.replace(position=jnp.array([3.0, 0.76]), body_heading=jnp.int32(0),
-                                                  camera_heading=jnp.int32(0)))
-    state = state.replace(body=env.embodiment.initial_body(state.pose, params.embodiment))
+    pose = Pose.create([3.0, 0.76], 0, 0)
+    body = embodiment.initial_body(pose, params.embodiment)
     flags = []
     for action in [(FORWARD, KEEP)] * 4 + [(TURN_LEFT, KEEP), (TURN_LEFT, TURN_CAMERA_LEFT)]:
-        before = state.body.camera_energy
-        _, state, reward, _, _, info = step(jax.random.PRNGKey(1), state, jnp.array(action), params)
-        np.testing.assert_allclose(state.pose.position, state.body.qpos[:2])  # the env's pose is the physics'
-        assert np.isfinite(float(reward))
-        flags.append((bool(info["collided"]), bool(info["motor_moved"]), float(state.body.camera_energy - before)))
+        moved = move(body, pose, jnp.array(action))
+        np.testing.assert_allclose(moved.pose.position, moved.body.qpos[:2])  # the pose is the physics'
+        flags.append((bool(moved.collided), bool(moved.motor_moved),
+                      float(moved.body.camera_energy - body.camera_energy)))
+        body, pose = moved.body, moved.pose
     wall_x = 45 * 0.08  # the east wall's face
-    assert abs(float(state.pose.position[0]) - (wall_x - 0.10)) < 0.01  # resting against it, radius 0.1 m
+    assert abs(float(pose.position[0]) - (wall_x - 0.10)) < 0.01  # resting against it, radius 0.1 m
     assert [collided for collided, _, _ in flags[:4]] == [False, False, True, True]
     assert flags[4][1] and flags[4][2] > 0.1  # KEEP while the body turns: the motor counter-rotates
     assert not flags[5][1] and flags[5][2] < 0.01 * flags[4][2]  # camera turns with the body: the motor rests
-    assert int(state.pose.body_heading) == 2 and int(state.pose.camera_heading) == 1
-    assert float(info["camera_energy"]) == pytest.approx(float(state.body.camera_energy))
+    assert int(pose.body_heading) == 2 and int(pose.camera_heading) == 1
+    assert embodiment.episode_info(body)["camera_energy"] == body.camera_energy
 
 
 def test_planner_agents_run_on_the_mjx_embodiment(mjx_env):
@@ -217,5 +218,5 @@ def test_planner_agents_run_on_the_mjx_embodiment(mjx_env):
     sweep = evaluate.make_sweep(wrapped, camera, 6)
     record, _ = sweep(params, jnp.arange(2, dtype=jnp.int32), jax.random.split(jax.random.PRNGKey(0), 2),
                       camera.params)
-    assert set(record) >= {"spl", "motor_use", "camera_energy"}
+    assert set(record) >= {"spl", "motor_use", "camera_energy"}  # the motor's energy beside its use
     assert all(np.all(np.isfinite(np.asarray(value))) for value in record.values())

@@ -41,8 +41,8 @@ from jaxcam.embodiment import Movement
 from jaxcam.mjx import require
 from jaxcam.mjx.scene_export import (
     AGENT_GROUP,
-    _box_lines,
     box_geometry,
+    box_lines,
     frame_geometry,
     mjcf_document,
     wall_boxes,
@@ -148,7 +148,7 @@ def template_mjcf(count: int, world: WorldConfig, sensor: SensorConfig, config: 
     option = (f'  <option timestep="{config.timestep:.6g}" integrator="implicitfast" gravity="0 0 0"/>\n'
               f'  <custom>\n    <numeric name="max_contact_points" data="{config.max_contacts}"/>\n'
               f'    <numeric name="max_geom_pairs" data="{config.max_contacts}"/>\n  </custom>')
-    return mjcf_document(_box_lines(centres, halves, "wall"), body, actuators, option, "jaxcam_embodiment")
+    return mjcf_document(box_lines(centres, halves, "wall"), body, actuators, option, "jaxcam_embodiment")
 
 
 def with_walls(model, centres, halves):

@@ -96,7 +96,8 @@ def _vector(values) -> str:
     return " ".join(f"{float(v):.6g}" for v in values)
 
 
-def _box_lines(centres, halves, name: str) -> list[str]:
+def box_lines(centres, halves, name: str) -> list[str]:
+    """MJCF wall geoms (group 0, colliding) of boxes with ``centres`` and half sizes ``halves`` [B, 3]."""
     return [f'    <geom name="{name}{i}" type="box" pos="{_vector(c)}" size="{_vector(h)}" material="wall" '
             f'group="{WALL_GROUP}" contype="1" conaffinity="1"/>' for i, (c, h) in enumerate(zip(centres, halves,
                                                                                                     strict=True))]
@@ -146,5 +147,5 @@ def scene_mjcf(scene, goal_positions=None, goal_colors=None, *, sensor: SensorCo
     if goal_positions is not None:
         colors = np.arange(len(goal_positions)) if goal_colors is None else goal_colors
         goals = goal_lines(goal_positions, colors, sensor, config.goal_shape)
-    return mjcf_document(_box_lines(centres, halves, "wall") + _box_lines(frame_centres, frame_halves, "frame"),
+    return mjcf_document(box_lines(centres, halves, "wall") + box_lines(frame_centres, frame_halves, "frame"),
                          goals, model_name=f"jaxcam_{scene.name}")
