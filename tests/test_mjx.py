@@ -65,6 +65,25 @@ def test_without_the_extra_the_error_names_the_install_command(monkeypatch, caps
     assert "pip install jaxcam[mjx]" in error and len(error.splitlines()) == 1
 
 
+def test_the_summary_reports_the_camera_energy_beside_the_motor_use():
+    class Set:  # what summarise reads of an EpisodeSet
+        num_episodes, num_goals = 2, 1
+
+        def fingerprint(self):
+            return "set"
+
+    record = {name: np.array([0.0, 1.0], np.float32) for name in evaluate.METRICS}
+    record |= {"camera_energy": np.array([2.0, 4.0], np.float32), "camera_return": np.zeros(2, np.float32),
+               "episode_length": np.array([3, 3], np.int32)}
+    curves = {"explored_area": np.zeros((2, 3)), "all_goals_seen": np.zeros((2, 3), bool)}
+    summary = evaluate.summarise("occant+fixed", "houseexpo", "test", Set(), [0], 3, [record], [curves], 1.0)
+    assert summary["camera_energy"] == 3.0 and summary["camera_energy_std"] == 0.0
+    summary |= {"embodiment": "mjx", "noise": {}}
+    assert "camera energy" in evaluate.one_line(summary)
+    table = evaluate.markdown_table([summary])
+    assert "camera energy (J)" in table and "| mjx | 3.00 ± 0.00 |" in table
+
+
 # --------------------------------------------------------------------------- with mujoco
 
 SLOTS = 128  # wall slots of the ray model: every scene of the ray test fits (one compile)
