@@ -228,6 +228,23 @@ def test_mjx_pose_comes_from_the_physics_and_the_camera_motor_costs_energy(mjx_e
     assert embodiment.episode_info(body)["camera_energy"] == body.camera_energy
 
 
+def test_mjx_servo_targets_carry_the_actuation_errors(mjx_env):
+    from jaxcam.kinematics import FORWARD, KEEP, TURN_LEFT, Pose
+
+    embodiment = mjx_env[0].embodiment
+    pose = Pose.create([1.0, 1.0], 2, 2)
+    body = embodiment.initial_body(pose, None)
+    errors = jnp.array([0.02, 0.05])
+    targets, length = embodiment.targets(body, pose, jnp.int32(FORWARD), jnp.int32(KEEP), errors)
+    direction = np.radians(60.0) + 0.05
+    np.testing.assert_allclose(targets[:2], [1.0 + 0.27 * np.cos(direction), 1.0 + 0.27 * np.sin(direction)],
+                               atol=1e-6)
+    assert float(length) == pytest.approx(0.27)
+    targets, length = embodiment.targets(body, pose, jnp.int32(TURN_LEFT), jnp.int32(KEEP), errors)
+    assert float(length) == 0.0 and float(targets[2]) == pytest.approx(np.radians(90.0) + 0.05)
+    assert float(targets[3]) == pytest.approx(-np.radians(30.0))  # KEEP: the pan counter-rotates
+
+
 def test_planner_agents_run_on_the_mjx_embodiment(mjx_env):
     from jaxcam.agents import PlannerCameraEnv
 
