@@ -47,6 +47,8 @@ class EnvConfig:
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     observe_rgbd: bool = False  # render the RGB-D image (end-to-end agents)
     observe_object_map: bool = False  # egocentric map of the goals seen so far (MultiON agent)
+    four_cameras: bool = False  # four fixed cameras at the camera heading +0/+90/+180/+270 deg (paper Tables A,
+    # B): every view is sensed and mapped, and rgb / depth get a leading axis of 4 (front, left, back, right)
     reward: str = "joint"  # which reward (paper Sec. 3.3) `step` returns: joint (sum), camera, navigation
     auto_reset: bool = True  # start a new random episode when one ends (training)
 
@@ -54,7 +56,18 @@ class EnvConfig:
         self.core.validate()
         self.episode.validate()
         _require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
+        _require(not self.four_cameras or self.core.world.heading_count % 4 == 0,
+                 f"four_cameras needs headings that divide 90 deg; heading_step_degrees is "
+                 f"{self.core.world.heading_step_degrees}")
         return self
+
+    @property
+    def camera_offsets(self) -> tuple[int, ...]:
+        """Heading steps of each camera from the camera heading: (0,) or the four of the rig."""
+        if not self.four_cameras:
+            return (0,)
+        quarter = self.core.world.heading_count // 4
+        return tuple(quarter * index for index in range(4))
 
     def replace(self, **changes) -> EnvConfig:
         return dataclasses.replace(self, **changes)
@@ -146,8 +159,9 @@ class MultiON:
         }
         if self.config.observe_rgbd:
             height, width = core.sensor.image_height, core.sensor.image_width
-            observation["rgb"] = spaces.Box(0, 255, (height, width, 3), jnp.uint8)
-            observation["depth"] = spaces.Box(core.sensor.min_depth, core.sensor.max_depth, (height, width),
+            views = (4,) if self.config.four_cameras else ()
+            observation["rgb"] = spaces.Box(0, 255, views + (height, width, 3), jnp.uint8)
+            observation["depth"] = spaces.Box(core.sensor.min_depth, core.sensor.max_depth, views + (height, width),
                                               jnp.float32)
         if self.config.observe_object_map:
             observation["object_map"] = spaces.Box(0, self.config.episode.num_colors, (crop, crop), jnp.uint8)
@@ -311,9 +325,13 @@ class MultiON:
             occupancy = params.scenes.occupancy[params.episodes.scene_index[episode]]
             # Goals already found are no longer drawn (MultiON removes them).
             remaining = jnp.arange(self.config.episode.num_goals) >= state.goal_index
-            rgb, depth = sensors.render_rgbd(occupancy, state.pose, goal_positions, colors, remaining, core)
-            observation["rgb"] = rgb
-            observation["depth"] = depth
+            views = [sensors.render_rgbd(occupancy, pose, goal_positions, colors, remaining, core)
+                     for pose in self._camera_poses(state.pose)]
+            if self.config.four_cameras:
+                observation["rgb"] = jnp.stack([rgb for rgb, _ in views])
+                observation["depth"] = jnp.stack([depth for _, depth in views])
+            else:
+                observation["rgb"], observation["depth"] = views[0]
         if self.config.observe_object_map:
             observation["object_map"] = self._object_map(state, goal_positions, colors)
         return observation
@@ -371,15 +389,24 @@ class MultiON:
             mapper_key=mapper_key,
         )
 
+    def _camera_poses(self, pose: kinematics.Pose) -> list[kinematics.Pose]:
+        """The pose of each camera of the rig (one, or the four of ``four_cameras``)."""
+        count = self.config.core.world.heading_count
+        return [pose if offset == 0 else
+                pose.replace(camera_heading=jnp.mod(pose.camera_heading + offset, count).astype(jnp.int32))
+                for offset in self.config.camera_offsets]
+
     def _sense(self, state: EnvState, params: EnvParams) -> EnvState:
-        """Depth scan, mapping and goal visibility from the state's pose."""
+        """Depth scan, mapping and goal visibility from the state's pose (every camera of the rig)."""
         core = self.config.core
         episode = state.episode_index
         occupancy = params.scenes.occupancy[params.episodes.scene_index[episode]]
-        depths = sensors.depth_scan(occupancy, state.pose, core)
-        global_map, gain = mapping.update_global_map_with_gain(occupancy, state.global_map, state.pose, depths,
-                                                               state.mapper_key, core)
         goal_positions = cell_centres(params.episodes.goal_cells[episode], core.world.cell_size)
-        visible = sensors.object_visibility(occupancy, state.pose, goal_positions, core)
-        return state.replace(global_map=global_map, explored_area=state.explored_area + gain,
-                             goals_seen=state.goals_seen | visible)
+        global_map, area, seen = state.global_map, state.explored_area, state.goals_seen
+        for pose in self._camera_poses(state.pose):
+            depths = sensors.depth_scan(occupancy, pose, core)
+            global_map, gain = mapping.update_global_map_with_gain(occupancy, global_map, pose, depths,
+                                                                   state.mapper_key, core)
+            area = area + gain
+            seen = seen | sensors.object_visibility(occupancy, pose, goal_positions, core)
+        return state.replace(global_map=global_map, explored_area=area, goals_seen=seen)

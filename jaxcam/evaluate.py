@@ -28,6 +28,8 @@ from jaxcam import distributed
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
     CAMERA_POLICIES,
+    END_TO_END_CAMERAS,
+    END_TO_END_NAVIGATION,
     MAPPER_OF,
     NAVIGATION_POLICIES,
     Agent,
@@ -37,6 +39,7 @@ from jaxcam.agents import (
     camera_action,
     initial_camera_state,
 )
+from jaxcam.agents.end_to_end import EndToEndConfig, EndToEndEnv, env_config
 from jaxcam.config import FOUND_RULES, AgentConfig, WorldConfig
 from jaxcam.registry import FAMILIES, make
 
@@ -54,14 +57,21 @@ def episode_set_for(family: str, split: str, num_goals: int):
 
 
 def build(agent: Agent, family: str, split: str, episode_set, agent_config: AgentConfig, progress: bool = False,
-          observe_rgbd: bool = False, found_rule: str = "oracle"):
-    """The planner env of an agent on an episode set, and its params: one episode per env, no
-    auto-reset, the camera reward. ``agent_config`` is the planner's (a trained camera is
-    scored with the one it was trained with); ``observe_rgbd`` renders the RGB-D image too
-    (pictures: ``jaxcam.viz``); ``found_rule`` who calls FOUND (``EpisodeConfig.found_rule``)."""
+          observe_rgbd: bool = False, found_rule: str = "oracle", network_config: EndToEndConfig | None = None):
+    """The env of an agent on an episode set, and its params: one episode per env, no auto-reset,
+    the camera reward (so ``camera_return`` means the same for every agent). A planner agent gets
+    ``PlannerCameraEnv`` (``agent_config`` is the planner's: a trained camera is scored with the one it
+    was trained with; ``four``: the four-camera rig), an end-to-end agent ``EndToEndEnv`` at its network's
+    image size (``network_config``, default ``EndToEndConfig()``). ``observe_rgbd`` renders the RGB-D
+    image too (pictures: ``jaxcam.viz``); ``found_rule`` who calls FOUND (``EpisodeConfig.found_rule``)."""
+    if agent.end_to_end:
+        config = env_config(agent.navigation, agent.camera, network_config or EndToEndConfig(),
+                            episode_set.num_goals, found_rule=found_rule, reward="camera", auto_reset=False)
+        env, params = make(family=family, split=split, episode_set=episode_set, config=config, progress=progress)
+        return EndToEndEnv(env, agent.camera), params
     env, params = make(family=family, split=split, num_goals=episode_set.num_goals, mapper=MAPPER_OF[agent.navigation],
                        episode_set=episode_set, auto_reset=False, reward="camera", progress=progress,
-                       observe_rgbd=observe_rgbd, found_rule=found_rule)
+                       observe_rgbd=observe_rgbd, found_rule=found_rule, four_cameras=agent.four_cameras)
     return PlannerCameraEnv(env, agent.navigation, agent_config), params
 
 
@@ -147,16 +157,21 @@ class Evaluator:
 
     def __init__(self, agent: Agent, family: str, split: str, episode_set, num_steps: int | None = None,
                  batch_size: int = 1024, *, agent_config: AgentConfig, camera: CameraPolicy | None = None,
-                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str = "oracle"):
+                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str = "oracle",
+                 network_config: EndToEndConfig | None = None):
         self.agent, self.family, self.split, self.episode_set = agent, family, split, episode_set
         self.mesh = mesh if mesh is not None and mesh.devices.size > 1 else None
         self.found_rule = found_rule
-        self.wrapped, self.params = build(agent, family, split, episode_set, agent_config, found_rule=found_rule)
+        if agent.learned and camera is None:
+            raise ValueError(f"{agent.name} is learned: pass its trained policy (python -m jaxcam.evaluate "
+                             "--checkpoint RUN_DIR)")
+        self.wrapped, self.params = build(agent, family, split, episode_set, agent_config, found_rule=found_rule,
+                                          network_config=network_config)
         world = self.wrapped.config.core.world
         # None: the episode's own budget (WorldConfig.step_budget), after which the env truncates.
         self.num_steps = world.step_budget if num_steps is None else num_steps
         self.progress, self.name = progress, name or agent.name
-        self.camera = camera or rule_camera(agent.camera, agent_config, world.heading_step_degrees)
+        self.camera = camera or rule_camera(agent.rule_camera, agent_config, world.heading_step_degrees)
         self.sweep = make_sweep(self.wrapped, self.camera, self.num_steps)
         self.batch_size = batch_size
         if self.mesh is not None:
@@ -227,13 +242,14 @@ def summarise(name, family, split, episode_set, seeds, num_steps, records, curve
 def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS,
                    num_steps: int | None = None, batch_size: int = 1024, *, agent_config: AgentConfig,
                    camera: CameraPolicy | None = None, progress: bool = True, name: str | None = None,
-                   mesh=None, found_rule: str = "oracle") -> dict:
+                   mesh=None, found_rule: str = "oracle", network_config: EndToEndConfig | None = None) -> dict:
     """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict.
     ``num_steps`` None: the step budget of the env's world config. ``mesh``
     (``jaxcam.distributed.make_mesh``) spreads each chunk's episodes over its devices. ``found_rule``:
     who calls FOUND (``EpisodeConfig.found_rule``)."""
     return Evaluator(agent, family, split, episode_set, num_steps, batch_size, agent_config=agent_config,
-                     camera=camera, progress=progress, name=name, mesh=mesh, found_rule=found_rule)(seeds)
+                     camera=camera, progress=progress, name=name, mesh=mesh, found_rule=found_rule,
+                     network_config=network_config)(seeds)
 
 
 def one_line(summary: dict) -> str:
@@ -283,10 +299,13 @@ def parse_arguments(argv=None):
     )
     parser.add_argument("--agents", nargs="+", default=["occant+fixed", "occant+heuristic"],
                         help=f"agents as NAVIGATION+CAMERA; navigation: {', '.join(NAVIGATION_POLICIES)}; camera: "
-                             f"{', '.join(CAMERA_POLICIES)}, or expo (learned; needs --checkpoint) "
+                             f"{', '.join(CAMERA_POLICIES)}, four (four fixed cameras), or expo (learned; needs "
+                             f"--checkpoint); or an end-to-end agent (learned; needs --checkpoint): "
+                             f"{'/'.join(END_TO_END_NAVIGATION)} + {'/'.join(END_TO_END_CAMERAS)} "
                              "(default: occant+fixed occant+heuristic)")
     parser.add_argument("--checkpoint", default=None,
-                        help="run directory of `python -m jaxcam.train` whose camera the expo agents use")
+                        help="run directory of `python -m jaxcam.train` whose policy the learned agents use (the "
+                             "expo camera of a planner agent, or the end-to-end agent it trained)")
     parser.add_argument("--greedy", action="store_true",
                         help="the learned camera takes its most likely action instead of sampling")
     parser.add_argument("--family", default="houseexpo", choices=FAMILIES, help="scene family (default houseexpo)")
@@ -351,14 +370,21 @@ def main(argv=None) -> int:
         agents = [Agent.parse(text) for text in arguments.agents]
         episode_set = episode_set_of_arguments(arguments)
         mesh = distributed.make_mesh(arguments.devices)
-        camera, name = None, None
-        if any(agent.learned for agent in agents):
+        camera, name, network_config = None, None, None
+        learned = [agent for agent in agents if agent.learned]
+        if learned:
             if arguments.checkpoint is None:
-                raise ValueError("the expo camera is learned: pass --checkpoint RUN_DIR (made by python -m "
+                raise ValueError(f"{learned[0].name} is learned: pass --checkpoint RUN_DIR (made by python -m "
                                  "jaxcam.train)")
-            from jaxcam.agents.learned import load_camera_policy
+            from jaxcam.agents.learned import load_policy, saved_agent, saved_end_to_end_config
 
-            camera, _ = load_camera_policy(arguments.checkpoint, greedy=arguments.greedy)
+            camera, saved = load_policy(arguments.checkpoint, greedy=arguments.greedy)
+            trained = Agent.parse(saved_agent(saved))
+            for agent in learned:
+                if (agent.end_to_end or trained.end_to_end) and agent != trained:
+                    raise ValueError(f"the checkpoint {arguments.checkpoint} trained {trained.name}, not {agent.name}; "
+                                     f"pass --agents {trained.name} or that agent's run directory")
+            network_config = saved_end_to_end_config(saved)
         summaries = []
         for agent in agents:
             if agent.learned:
@@ -367,7 +393,7 @@ def main(argv=None) -> int:
                                      arguments.steps, arguments.batch_size, agent_config=AgentConfig(),
                                      progress=not arguments.no_progress,
                                      camera=camera if agent.learned else None, name=name if agent.learned else None,
-                                     mesh=mesh, found_rule=arguments.found_rule)
+                                     mesh=mesh, found_rule=arguments.found_rule, network_config=network_config)
             if agent.learned:
                 summary["checkpoint"] = arguments.checkpoint
             summaries.append(summary)

@@ -1,4 +1,4 @@
-"""``python -m jaxcam.train``: train the EXPO camera policy with PPO on top of a planner.
+"""``python -m jaxcam.train``: train the EXPO camera policy with PPO on top of a planner, or an end-to-end agent.
 
 The camera network (``jaxcam.agents.networks``) learns on ``PlannerCameraEnv`` (the planner
 drives the body; the camera policy's only action is the camera's; reward = paper Eq. 1's camera
@@ -7,6 +7,12 @@ the PPO settings of paper Suppl. E. Example::
 
     python -m jaxcam.train --agent occant+expo --total-frames 2000000 --num-envs 128 --seed 0 \\
         --out runs/expo-occant
+
+An end-to-end agent (``ddppo+fixed``, ``multion+expo``, ...: ``jaxcam.agents.end_to_end``) is one
+network on the MultiON env itself, trained on its variant's reward (the paper: 30 M frames)::
+
+    python -m jaxcam.train --agent multion+expo --total-frames 30000000 --num-envs 256 --num-seeds 3 \\
+        --out runs/multion-expo
 
 The run directory gets ``config.json``, ``metrics.jsonl`` (one line per PPO update and per
 evaluation), ``checkpoint.npz`` (the whole runner state; rerunning the same command resumes
@@ -44,8 +50,9 @@ import tyro
 
 from jaxcam import checkpoint, distributed, episodes, evaluate
 from jaxcam.agents import MAPPER_OF, Agent, PlannerCameraEnv
-from jaxcam.agents.learned import expo_camera, parameter_template
-from jaxcam.agents.networks import ExpoConfig, ExpoNetwork
+from jaxcam.agents.end_to_end import EndToEndConfig, EndToEndEnv, env_config
+from jaxcam.agents.learned import learned_network, policy_of, weights_template
+from jaxcam.agents.networks import ExpoConfig
 from jaxcam.config import AgentConfig, WorldConfig, _require
 from jaxcam.ppo import PPOConfig, make_trainer
 from jaxcam.registry import FAMILIES, make
@@ -70,7 +77,8 @@ class TrainConfig:
     """Train a learned camera (EXPO) with PPO on top of a navigation planner (paper Sec. 3.2 and Suppl. E)."""
 
     agent: str = "occant+expo"
-    """NAVIGATION+expo: the planner that drives the body (occant, fbe or oracle) and the learned camera."""
+    """NAVIGATION+expo: the planner that drives the body (occant, fbe or oracle) and the learned camera; or an
+    end-to-end agent, ddppo or multion + fixed, naive, expo, separated, four or enhanced (jaxcam.agents.end_to_end)."""
     family: str = "houseexpo"
     """Scene family to train on (houseexpo, procgen, transfer)."""
     split: str = "train"
@@ -96,6 +104,9 @@ class TrainConfig:
     """The camera network (jaxcam.agents.networks.ExpoConfig: --hidden-size, --no-map-input, ...)."""
     agents: Annotated[AgentConfig, tyro.conf.OmitArgPrefixes] = dataclasses.field(default_factory=AgentConfig)
     """The planner agents (jaxcam.config.AgentConfig: --replan-interval, ...)."""
+    end_to_end: Annotated[EndToEndConfig, tyro.conf.OmitArgPrefixes] = dataclasses.field(
+        default_factory=EndToEndConfig)
+    """The end-to-end networks (jaxcam.agents.end_to_end.EndToEndConfig: --rgbd-features, --image-size, ...)."""
     no_heuristic_reward: bool = False
     """Ablation: alpha = 0 in the camera reward (no heuristic-direction term)."""
     no_area_reward: bool = False
@@ -167,8 +178,9 @@ class TrainConfig:
 
     def validate(self) -> TrainConfig:
         agent = self.parsed_agent
-        _require(agent.learned, f"--agent must be NAVIGATION+expo (a learned camera), got {self.agent!r}; "
-                                "rule-based cameras need no training: score them with python -m jaxcam.evaluate")
+        _require(agent.learned, f"--agent must be NAVIGATION+expo (a learned camera) or an end-to-end agent "
+                                f"(ddppo+..., multion+...), got {self.agent!r}; rule-based cameras need no "
+                                "training: score them with python -m jaxcam.evaluate")
         _require(self.family in FAMILIES, f"unknown --family {self.family!r}; use one of {', '.join(FAMILIES)}")
         _require(self.num_goals in (1, 2, 3), f"--num-goals must be 1, 2 or 3, got {self.num_goals}")
         _require(self.num_train_episodes >= 1, f"--num-train-episodes must be >= 1, got {self.num_train_episodes}")
@@ -191,6 +203,7 @@ class TrainConfig:
         self.ppo.validate()
         self.network.validate()
         self.agents.validate()
+        self.end_to_end.validate()
         return self
 
     @property
@@ -216,7 +229,7 @@ class TrainConfig:
 
 # The nested configs of a TrainConfig: field -> class. Their fields are options of the command line
 # without a prefix (--num-envs, not --ppo.num-envs), so every field name is unique over all four.
-NESTED_CONFIGS = {"ppo": PPOConfig, "network": ExpoConfig, "agents": AgentConfig}
+NESTED_CONFIGS = {"ppo": PPOConfig, "network": ExpoConfig, "agents": AgentConfig, "end_to_end": EndToEndConfig}
 _FIELD_OWNER = {field.name: "" for field in dataclasses.fields(TrainConfig) if field.name not in NESTED_CONFIGS}
 for _owner, _kind in NESTED_CONFIGS.items():
     for _field in dataclasses.fields(_kind):
@@ -248,15 +261,24 @@ def saved_train_fields(saved: dict) -> dict:
       and the whole ExpoConfig in the top-level "network". Its network fields are taken from
       "network"; it has no AgentConfig, which such a run always took at its defaults, so the
       defaults of today's AgentConfig fill it.
+
+    A run made before the end-to-end agents has no EndToEndConfig; it never used one, so its defaults fill it.
     """
     train = saved["train"]
     if any(owner in train for owner in NESTED_CONFIGS):
-        return flat_fields(train)
-    flat = {name: value for name, value in train.items() if name not in _OLD_INPUT_FLAGS}
-    flat.update(saved.get("network") or {})
-    flat.update({name: value for name, value in json.loads(json.dumps(dataclasses.asdict(AgentConfig()))).items()
-                 if name not in flat})
+        flat = flat_fields(train)
+    else:
+        flat = {name: value for name, value in train.items() if name not in _OLD_INPUT_FLAGS}
+        flat.update(saved.get("network") or {})
+        flat.update(_defaults(AgentConfig(), flat))
+    flat.update(_defaults(EndToEndConfig(), flat))
     return flat
+
+
+def _defaults(config, present: dict) -> dict:
+    """The fields of ``config`` (as JSON would store them) that ``present`` lacks."""
+    return {name: value for name, value in json.loads(json.dumps(dataclasses.asdict(config))).items()
+            if name not in present}
 
 
 def seed_directory_name(seed: int) -> str:
@@ -275,9 +297,9 @@ def default_final_eval_episodes(total_frames: int) -> int:
 @dataclasses.dataclass
 class Setup:
     config: TrainConfig
-    env: PlannerCameraEnv
+    env: PlannerCameraEnv | EndToEndEnv
     env_params: object
-    network: ExpoNetwork
+    network: object  # ExpoNetwork or EndToEndNetwork (jaxcam.agents.learned.learned_network)
     trainer: object
     updates_per_chunk: int
     run_chunk: object  # (runner_state, count) -> (runner_state, metrics); see chunk_runner
@@ -303,12 +325,8 @@ def _build(config: TrainConfig) -> Setup:
     agent = config.parsed_agent
     mesh = distributed.make_mesh(1 if config.num_seeds > 1 else config.devices)
     distributed.check_divisible(config.ppo.num_envs, mesh, "--num-envs")
-    env, params = make(family=config.family, split=config.split, num_scenes=config.num_scenes,
-                       num_goals=config.num_goals, mapper=MAPPER_OF[agent.navigation],
-                       num_episodes=config.num_train_episodes, seed=config.seed, auto_reset=True, reward="camera",
-                       progress=config.progress, **config.reward_scales())
-    wrapped = PlannerCameraEnv(env, agent.navigation, config.agents)
-    network = ExpoNetwork(config.network)
+    wrapped, params = training_env(config)
+    network = learned_network(agent.navigation, agent.camera, config.network, config.end_to_end, config.num_goals)
     ppo = config.ppo
     trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS)
     updates_per_chunk = max(1, min(ppo.num_updates, config.log_every // ppo.batch_size))
@@ -317,6 +335,28 @@ def _build(config: TrainConfig) -> Setup:
     setup = Setup(config, wrapped, params, network, trainer, updates_per_chunk, None, mesh)
     setup.run_chunk = chunk_runner(setup)
     return setup
+
+
+def training_env(config: TrainConfig):
+    """(env, params) that PPO trains on: the planner wrapper with the camera reward for a planner agent,
+    the end-to-end wrapper with its variant's reward (jaxcam.agents.end_to_end.VARIANTS) otherwise."""
+    agent = config.parsed_agent
+    common = dict(family=config.family, split=config.split, num_scenes=config.num_scenes,
+                  num_goals=config.num_goals, num_episodes=config.num_train_episodes, seed=config.seed,
+                  progress=config.progress, **config.reward_scales())
+    if agent.end_to_end:
+        env, params = make(config=env_config(agent.navigation, agent.camera, config.end_to_end, config.num_goals),
+                           **common)
+        return EndToEndEnv(env, agent.camera), params
+    env, params = make(mapper=MAPPER_OF[agent.navigation], auto_reset=True, reward="camera", **common)
+    return PlannerCameraEnv(env, agent.navigation, config.agents), params
+
+
+def policy_template(config: TrainConfig):
+    """The untrained policy of ``config``'s agent (its weights traced: evaluations take trained ones)."""
+    agent = config.parsed_agent
+    return policy_of(learned_network(agent.navigation, agent.camera, config.network, config.end_to_end,
+                                     config.num_goals))
 
 
 def chunk_runner(setup: Setup):
@@ -530,8 +570,9 @@ class RunDirectory:
         return checkpoint.load_tree(self.path / checkpoint.CHECKPOINT, template)
 
     def load_policy(self, config: TrainConfig):
-        return checkpoint.load_tree(self.path / checkpoint.POLICY,
-                                    parameter_template(ExpoNetwork(config.network)))
+        agent = config.parsed_agent
+        network = learned_network(agent.navigation, agent.camera, config.network, config.end_to_end, config.num_goals)
+        return checkpoint.load_tree(self.path / checkpoint.POLICY, weights_template(network))
 
     def log(self, records) -> None:
         """Append ``records`` (dicts) to metrics.jsonl and wait until they are on disk."""
@@ -862,8 +903,8 @@ def _periodic_evaluator(config: TrainConfig, setup: Setup):
     episode_set = evaluate.episode_set_for("houseexpo", "val", config.num_goals)
     episode_set = episodes.subset(episode_set, min(config.eval_episodes, episode_set.num_episodes))
     evaluator = evaluate.Evaluator(agent, "houseexpo", "val", episode_set, batch_size=config.eval_batch_size,
-                                   agent_config=config.agents, camera=expo_camera(setup.network),
-                                   progress=False, mesh=setup.mesh)
+                                   agent_config=config.agents, camera=policy_of(setup.network),
+                                   progress=False, mesh=setup.mesh, network_config=config.end_to_end)
     return lambda params: evaluator((0,), camera_params=params)
 
 
@@ -895,7 +936,7 @@ def final_evaluation(config: TrainConfig, params, mesh=None, families=None, fram
     """The trained camera on the test set of every family of ``families`` (default:
     ``final_eval_families``); tables in the run dir. Says its size and time before it starts."""
     agent = config.parsed_agent
-    camera = expo_camera(ExpoNetwork(config.network))
+    camera = policy_template(config)
     families = config.final_eval_families if families is None else families
     sets = {}
     for family in families:
@@ -933,13 +974,14 @@ _FINAL_EVALUATORS: dict = {}
 def _final_evaluator(config: TrainConfig, agent, camera, mesh, family: str, episode_set) -> evaluate.Evaluator:
     """The compiled evaluation of one family's test set, built once per process: the seeds of a
     several-seed run are scored one after another by the same program (the weights are traced)."""
-    key = (agent.name, family, episode_set.fingerprint(), config.eval_batch_size, config.network,
+    key = (agent.name, family, episode_set.fingerprint(), config.eval_batch_size, config.network, config.end_to_end,
            config.progress, None if mesh is None else mesh.devices.size)
     if key not in _FINAL_EVALUATORS:
         _FINAL_EVALUATORS[key] = evaluate.Evaluator(agent, family, "test", episode_set,
                                                     batch_size=config.eval_batch_size,
                                                     agent_config=config.agents, camera=camera,
-                                                    progress=config.progress, mesh=mesh)
+                                                    progress=config.progress, mesh=mesh,
+                                                    network_config=config.end_to_end)
     return _FINAL_EVALUATORS[key]
 
 

@@ -1,9 +1,11 @@
-"""The learned EXPO camera as a ``CameraPolicy``, and loading one from a training run.
+"""The learned policies as ``CameraPolicy`` objects, and loading one from a training run.
 
-``expo_camera(network)`` wraps the recurrent network for one env (the GRU state is the camera
+``expo_camera(network)`` wraps the recurrent EXPO network for one env (the GRU state is the camera
 state; the weights are the policy's traced ``params``). ``load_camera_policy(run_dir)`` reads
 what ``python -m jaxcam.train`` wrote: the network's config from ``config.json`` and its
-weights from ``policy.npz``.
+weights from ``policy.npz``. ``load_policy(run_dir)`` does the same for any learned agent: the
+EXPO camera of a planner agent, or the whole policy of an end-to-end agent
+(``jaxcam.agents.end_to_end``), whose family the run's config names.
 """
 
 from __future__ import annotations
@@ -14,9 +16,11 @@ import jax
 import jax.numpy as jnp
 
 from jaxcam import checkpoint
+from jaxcam.agents import end_to_end
 from jaxcam.agents.cameras import CameraPolicy
 from jaxcam.agents.networks import ExpoConfig, ExpoNetwork
 from jaxcam.config import MapConfig
+from jaxcam.env import MultiON
 
 
 def expo_camera(network: ExpoNetwork, params=(), greedy: bool = False) -> CameraPolicy:
@@ -45,12 +49,37 @@ def observation_template(batch_size: int = 1, map_config: MapConfig = MapConfig(
     }
 
 
+def _tuples(payload: dict) -> dict:
+    """A config dict read from JSON with its lists made tuples again (the dataclasses' field types)."""
+    return {name: tuple(value) if isinstance(value, list) else value for name, value in payload.items()}
+
+
 def network_from_config(payload: dict) -> ExpoNetwork:
-    fields = dict(payload)
-    for name in ("map_channels", "map_strides"):
-        if name in fields:
-            fields[name] = tuple(fields[name])
-    return ExpoNetwork(ExpoConfig(**fields).validate())
+    return ExpoNetwork(ExpoConfig(**_tuples(payload)).validate())
+
+
+def learned_network(navigation: str, camera: str, camera_config: ExpoConfig,
+                    network_config: end_to_end.EndToEndConfig, num_goals: int):
+    """The network that learns agent ``navigation+camera``: EXPO's camera network on a planner, or
+    the end-to-end network of ddppo / multion (with the camera inputs of ``camera_config``)."""
+    if navigation not in end_to_end.END_TO_END_NAVIGATION:
+        return ExpoNetwork(camera_config.validate())
+    env = MultiON(end_to_end.env_config(navigation, camera, network_config, num_goals))
+    return end_to_end.make_network(navigation, camera, network_config, camera_config, env)
+
+
+def policy_of(network, params=(), greedy: bool = False) -> CameraPolicy:
+    """``network`` (EXPO or end-to-end) as the policy of one env."""
+    if isinstance(network, end_to_end.EndToEndNetwork):
+        return end_to_end.end_to_end_policy(network, params, greedy)
+    return expo_camera(network, params, greedy)
+
+
+def weights_template(network):
+    """The shapes of the weights of ``network`` (EXPO or end-to-end), without computing them."""
+    if isinstance(network, end_to_end.EndToEndNetwork):
+        return end_to_end.parameter_template(network)
+    return parameter_template(network)
 
 
 def parameter_template(network: ExpoNetwork):
@@ -60,14 +89,43 @@ def parameter_template(network: ExpoNetwork):
     return jax.eval_shape(network.init, jax.random.PRNGKey(0), hidden, observation_template(), start)
 
 
-def load_camera_policy(run_dir, greedy: bool = False) -> tuple[CameraPolicy, dict]:
-    """(the trained camera, the run's config dict) from a ``python -m jaxcam.train`` directory."""
+def _read_run_config(run_dir) -> dict:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ValueError(f"no training run at {run_dir}; train one with `python -m jaxcam.train --out {run_dir}`")
     config = checkpoint.read_json(run_dir / checkpoint.CONFIG)
     if "network" not in config:
         raise ValueError(f"{run_dir / checkpoint.CONFIG} names no network; it was not written by jaxcam.train")
+    return config
+
+
+def saved_agent(config: dict) -> str:
+    """The agent a run's config.json trained (runs before the end-to-end agents: a planner + expo)."""
+    return config.get("train", {}).get("agent", "occant+expo")
+
+
+def saved_end_to_end_config(config: dict) -> end_to_end.EndToEndConfig:
+    """The end-to-end network config of a run's config.json (the defaults where it has none)."""
+    return end_to_end.EndToEndConfig(**_tuples(config.get("train", {}).get("end_to_end") or {})).validate()
+
+
+def load_policy(run_dir, greedy: bool = False) -> tuple[CameraPolicy, dict]:
+    """(the trained policy, the run's config dict) of any ``python -m jaxcam.train`` directory: the
+    EXPO camera of a planner agent or the whole policy of an end-to-end agent (the run's agent says which)."""
+    config = _read_run_config(run_dir)
+    navigation, _, camera = saved_agent(config).partition("+")
+    if navigation not in end_to_end.END_TO_END_NAVIGATION:
+        return load_camera_policy(run_dir, greedy)
+    network = learned_network(navigation, camera, ExpoConfig(**_tuples(config["network"])),
+                              saved_end_to_end_config(config), config["train"].get("num_goals", 3))
+    params = checkpoint.load_tree(Path(run_dir) / checkpoint.POLICY, weights_template(network))
+    return policy_of(network, params, greedy), config
+
+
+def load_camera_policy(run_dir, greedy: bool = False) -> tuple[CameraPolicy, dict]:
+    """(the trained camera, the run's config dict) from a ``python -m jaxcam.train`` directory."""
+    run_dir = Path(run_dir)
+    config = _read_run_config(run_dir)
     network = network_from_config(config["network"])
     params = checkpoint.load_tree(run_dir / checkpoint.POLICY, parameter_template(network))
     return expo_camera(network, params, greedy), config

@@ -81,16 +81,26 @@ def _orthogonal(scale: float):
 
 
 class MapEncoder(nn.Module):
-    """uint8[B, n, n] map crop -> float32[B, features] (ref ``MapCNN``: no ReLU after the last conv)."""
+    """uint8[B, n, n] map crop -> float32[B, features] (ref ``MapCNN``: no ReLU after the last conv).
+
+    A crop of several maps (uint8[B, n, n, M], e.g. occupancy and objects) embeds each map with
+    its own table and concatenates the embeddings per cell (ref: ``occupancy_embedding`` and
+    ``object_embedding`` into one ``MapCNN``); ``classes`` is then a tuple, one per map."""
 
     channels: tuple[int, int, int]
     strides: tuple[int, int, int]
     embedding_size: int
     features: int
+    classes: int | tuple[int, ...] = MAP_CLASSES  # cell values each embedding knows (objects: colours + empty)
 
     @nn.compact
     def __call__(self, crop):
-        x = nn.Embed(MAP_CLASSES, self.embedding_size)(crop.astype(jnp.int32))
+        crop = crop.astype(jnp.int32)
+        if isinstance(self.classes, int):
+            x = nn.Embed(self.classes, self.embedding_size)(crop)
+        else:
+            x = jnp.concatenate([nn.Embed(count, self.embedding_size)(crop[..., index])
+                                 for index, count in enumerate(self.classes)], axis=-1)
         for index, (width, kernel, stride) in enumerate(zip(self.channels, (4, 3, 2), self.strides, strict=True)):
             x = nn.Conv(width, (kernel, kernel), (stride, stride), padding="VALID",
                         kernel_init=_orthogonal(math.sqrt(2)))(x)
