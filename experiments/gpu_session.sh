@@ -2,13 +2,15 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain tables headroom foundrule
-#     benchseeds train (default: bench benchplanner benchtrain tables train)
+#     benchseeds train benche2e e2e tableb (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
 # come back from $OUT). The tables resume: agents already in experiments/results/table3_*.json are kept.
 # The train stage trains the runs of experiments/expo_runs.txt named in TRAIN_RUNS (default "expo-occant
 # expo-fbe"), each for at most TRAIN_LIMIT seconds: SIGINT at the limit makes jaxcam.train save a checkpoint
 # first (the checkpoint itself is too large to come back; the policy weights do, as $OUT/NAME-policy.npz).
+# The e2e stage does the same for the end-to-end runs of experiments/end_to_end_runs.txt named in E2E_RUNS
+# (default "e2e-multion-fixed e2e-multion-expo"), each for at most E2E_LIMIT seconds.
 # tyro is not on the device machine: carry its wheels in .whl (docs/design/performance.md).
 set -u
 # PARALLEL=1 runs the stages, and the runs of the train stage, side by side on the one GPU: the planner's
@@ -26,8 +28,9 @@ STAGES=${*:-bench benchplanner benchtrain tables train}
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/pack/gpu.txt"
 python -c "import jax; print('jax', jax.__version__, jax.devices())" | tee -a "$OUT/pack/gpu.txt"
 pack() {
-  cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* "$OUT/pack/results/" 2>/dev/null
-  cp experiments/results/table3_* "$OUT/pack/experiments/" 2>/dev/null
+  cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* \
+    benchmarks/results/end_to_end.* "$OUT/pack/results/" 2>/dev/null
+  cp experiments/results/table3_* experiments/results/tableB_* "$OUT/pack/experiments/" 2>/dev/null
   # Every run file but the weights (a several-seed run keeps each seed's in runs/NAME/seed-<s>/).
   [ -d runs ] && find runs -type f ! -name "checkpoint.npz" ! -name "policy.npz" ! -name "*.partial" \
     ! -path "*/previous-*" -exec cp --parents {} "$OUT/pack/" \;
@@ -73,13 +76,28 @@ run_stage() {
     benchseeds)
       # What N training seeds side by side cost against one (seed_cost), at the paper's 36 envs.
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.train --batches 36 --num-seeds 1 3 --num-train-episodes 64 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, tables, headroom, foundrule, benchseeds, train)" ;;
+    benche2e)
+      # End-to-end training frames/s against the envs, with the renderer's and the network's shares (target:
+      # >= 100,000 frames/s, 30 M frames in 5 minutes).
+      stage "${BENCH_LIMIT:-300}" python -m benchmarks.end_to_end --agent ${BENCHE2E_AGENT:-multion+expo} \
+        --batches ${BENCHE2E_BATCHES:-256 1024 4096} --num-train-episodes 64 ;;
+    e2e)
+      for name in ${E2E_RUNS:-e2e-multion-fixed e2e-multion-expo}; do
+        TRAIN_LIMIT=${E2E_LIMIT:-600} in_background train_run "$name"
+      done
+      wait ;;
+    tableb)
+      # Table B: the planner agents with four fixed cameras (every view mapped) beside one fixed camera.
+      stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family houseexpo \
+        --agents occant+fixed occant+four fbe+fixed fbe+four --out experiments/results/tableB_houseexpo ;;
+    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, tables, headroom, foundrule, benchseeds, train," \
+         "benche2e, e2e, tableb)" ;;
   esac
 }
 train_run() {
   local options
-  options=$(awk -v name="$1" '$1 == name { $1 = ""; print }' experiments/expo_runs.txt)
-  [ -n "$options" ] || { echo "no run $1 in experiments/expo_runs.txt"; return; }
+  options=$(cat experiments/expo_runs.txt experiments/end_to_end_runs.txt | awk -v name="$1" '$1 == name { $1 = ""; print }')
+  [ -n "$options" ] || { echo "no run $1 in experiments/expo_runs.txt or experiments/end_to_end_runs.txt"; return; }
   stage "${TRAIN_LIMIT:-240}" python -m jaxcam.train --out "runs/$1" $options --no-progress ${TRAIN_ARGS:-}
   # At most 8 files of 16 MiB (64 MiB in all) come back from $OUT, and a policy is ~13 MB: only the first
   # KEEP_POLICIES runs to finish send theirs (the tables need none; camera_reward_terms.py does).
