@@ -443,7 +443,7 @@ def _old_layout(config: TrainConfig) -> dict:
     """config.json as train wrote it before TrainConfig nested its configs."""
     network = json.loads(json.dumps(dataclasses.asdict(config.network)))
     train = {name: value for name, value in json.loads(json.dumps(dataclasses.asdict(config))).items()
-             if name not in ("ppo", "network", "agents")}
+             if name not in ("ppo", "network", "agents", "end_to_end")}  # it had no EndToEndConfig
     train.update(json.loads(json.dumps(dataclasses.asdict(config.ppo))))
     net = config.network
     train.update(hidden_size=net.hidden_size, initial_stay_probability=net.initial_stay_probability,
