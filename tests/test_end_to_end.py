@@ -291,3 +291,15 @@ def test_a_trained_end_to_end_policy_loads_by_its_family(tmp_path, capsys):
     # The checkpoint knows its agent: scoring it as another one is a user error (exit 2), not a shape error.
     assert evaluate.main(["--agents", "ddppo+separated", "--checkpoint", str(tmp_path), "--num-episodes", "1"]) == 2
     assert "trained multion+separated, not ddppo+separated" in capsys.readouterr().err
+
+
+def test_a_planner_agent_with_four_cameras_builds_and_steps(params):
+    from jaxcam.agents import PlannerCameraEnv
+    from jaxcam.config import AgentConfig
+
+    agent = Agent.parse("fbe+four")
+    env = MultiON(env_config("ddppo", "four", TINY_NETWORK, num_goals=1).replace(observe_rgbd=False))
+    wrapped = PlannerCameraEnv(env, agent.navigation, AgentConfig())
+    observation, state = jax.eval_shape(wrapped.reset_to_episode, jax.random.PRNGKey(0), params, 0)
+    assert "rgb" not in observation and state.env.global_map.shape == params.scenes.occupancy.shape[1:]
+    jax.eval_shape(wrapped.step, jax.random.PRNGKey(1), state, jnp.int32(0), params)
