@@ -49,6 +49,8 @@ class EnvConfig:
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     observe_rgbd: bool = False  # render the RGB-D image (end-to-end agents)
     observe_object_map: bool = False  # egocentric map of the goals seen so far (MultiON agent)
+    four_cameras: bool = False  # four fixed cameras at the camera heading +0/+90/+180/+270 deg (paper Tables A,
+    # B): every view is sensed and mapped, and rgb / depth get a leading axis of 4 (front, left, back, right)
     reward: str = "joint"  # which reward (paper Sec. 3.3) `step` returns: joint (sum), camera, navigation
     auto_reset: bool = True  # start a new random episode when one ends (training)
     embodiment: str = "grid"  # one of EMBODIMENTS: the exact grid world, or the MuJoCo-MJX base (jaxcam.embodiment)
@@ -61,7 +63,18 @@ class EnvConfig:
         _require(self.embodiment in EMBODIMENTS,
                  f"embodiment must be one of {EMBODIMENTS}, got {self.embodiment!r}")
         _require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
+        _require(not self.four_cameras or self.core.world.heading_count % 4 == 0,
+                 f"four_cameras needs headings that divide 90 deg; heading_step_degrees is "
+                 f"{self.core.world.heading_step_degrees}")
         return self
+
+    @property
+    def camera_offsets(self) -> tuple[int, ...]:
+        """Heading steps of each camera from the camera heading: (0,) or the four of the rig."""
+        if not self.four_cameras:
+            return (0,)
+        quarter = self.core.world.heading_count // 4
+        return tuple(quarter * index for index in range(4))
 
     def replace(self, **changes) -> EnvConfig:
         return dataclasses.replace(self, **changes)
@@ -157,8 +170,9 @@ class MultiON:
         }
         if self.config.observe_rgbd:
             height, width = core.sensor.image_height, core.sensor.image_width
-            observation["rgb"] = spaces.Box(0, 255, (height, width, 3), jnp.uint8)
-            observation["depth"] = spaces.Box(core.sensor.min_depth, core.sensor.max_depth, (height, width),
+            views = (4,) if self.config.four_cameras else ()
+            observation["rgb"] = spaces.Box(0, 255, views + (height, width, 3), jnp.uint8)
+            observation["depth"] = spaces.Box(core.sensor.min_depth, core.sensor.max_depth, views + (height, width),
                                               jnp.float32)
         if self.config.observe_object_map:
             observation["object_map"] = spaces.Box(0, self.config.episode.num_colors, (crop, crop), jnp.uint8)
@@ -327,9 +341,13 @@ class MultiON:
             occupancy = params.scenes.occupancy[params.episodes.scene_index[episode]]
             # Goals already found are no longer drawn (MultiON removes them).
             remaining = jnp.arange(self.config.episode.num_goals) >= state.goal_index
-            rgb, depth = sensors.render_rgbd(occupancy, state.pose, goal_positions, colors, remaining, core)
-            observation["rgb"] = rgb
-            observation["depth"] = depth
+            views = [sensors.render_rgbd(occupancy, pose, goal_positions, colors, remaining, core)
+                     for pose in self._camera_poses(state.pose)]
+            if self.config.four_cameras:
+                observation["rgb"] = jnp.stack([rgb for rgb, _ in views])
+                observation["depth"] = jnp.stack([depth for _, depth in views])
+            else:
+                observation["rgb"], observation["depth"] = views[0]
         if self.config.observe_object_map:
             observation["object_map"] = self._object_map(state, goal_positions, colors)
         return observation
@@ -388,23 +406,35 @@ class MultiON:
             body=self.embodiment.initial_body(pose, params.embodiment),
         )
 
+    def _camera_poses(self, pose: kinematics.Pose) -> list[kinematics.Pose]:
+        """The pose of each camera of the rig (one, or the four of ``four_cameras``)."""
+        count = self.config.core.world.heading_count
+        return [pose if offset == 0 else
+                pose.replace(camera_heading=jnp.mod(pose.camera_heading + offset, count).astype(jnp.int32))
+                for offset in self.config.camera_offsets]
+
     def _sense(self, state: EnvState, params: EnvParams, key: jax.Array) -> EnvState:
-        """Depth scan, mapping and goal visibility from the state's pose.
+        """Depth scan, mapping and goal visibility from the state's pose (every camera of the rig).
 
         ``key`` draws the depth noise and the mapper's pose noise, only where they are on
         (``SensorConfig.depth_noise``, ``MapConfig.pose_noise``): noiseless sensing draws nothing.
+        The rig's cameras share the step's registration error (one body pose) and draw their own
+        depth errors.
         """
         core = self.config.core
         episode = state.episode_index
         occupancy = params.scenes.occupancy[params.episodes.scene_index[episode]]
-        depths = sensors.depth_scan(occupancy, state.pose, core)
         depth_key, pose_key = jax.random.split(jax.random.fold_in(key, SENSE_KEY))
-        if core.sensor.depth_noise > 0:
-            depths = sensors.noisy_depths(depths, depth_key, core.sensor)
         offset = mapping.registration_offset(pose_key, core) if core.map.pose_noise > 0 else None
-        global_map, gain = mapping.update_global_map_with_gain(occupancy, state.global_map, state.pose, depths,
-                                                               state.mapper_key, core, offset)
         goal_positions = cell_centres(params.episodes.goal_cells[episode], core.world.cell_size)
-        visible = sensors.object_visibility(occupancy, state.pose, goal_positions, core)
-        return state.replace(global_map=global_map, explored_area=state.explored_area + gain,
-                             goals_seen=state.goals_seen | visible)
+        global_map, area, seen = state.global_map, state.explored_area, state.goals_seen
+        for camera, pose in enumerate(self._camera_poses(state.pose)):
+            depths = sensors.depth_scan(occupancy, pose, core)
+            if core.sensor.depth_noise > 0:
+                camera_key = depth_key if camera == 0 else jax.random.fold_in(depth_key, camera)
+                depths = sensors.noisy_depths(depths, camera_key, core.sensor)
+            global_map, gain = mapping.update_global_map_with_gain(occupancy, global_map, pose, depths,
+                                                                   state.mapper_key, core, offset)
+            area = area + gain
+            seen = seen | sensors.object_visibility(occupancy, pose, goal_positions, core)
+        return state.replace(global_map=global_map, explored_area=area, goals_seen=seen)
