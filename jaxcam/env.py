@@ -163,7 +163,7 @@ class MultiON:
         state = self._blank_state(params, jnp.asarray(episode_index, jnp.int32), key)
         state = self._sense(state, params)
         heuristic_result = heuristic.heuristic_direction(state.global_map, state.pose, kinematics.FORWARD,
-                                                         self.config.core)
+                                                         self.config.core, self.scene_extent(state, params))
         state = state.replace(heuristic=heuristic_result,
                               angle_to_heuristic=self._angle_to_heuristic(state.pose, heuristic_result))
         return self.observation(state, params), state
@@ -255,7 +255,8 @@ class MultiON:
     def complete(self, state: EnvState, transition: Transition, upcoming_navigation_action, params: EnvParams):
         """Heuristic direction, camera reward, observation and info for a transitioned state."""
         core = self.config.core
-        result = heuristic.heuristic_direction(state.global_map, state.pose, upcoming_navigation_action, core)
+        result = heuristic.heuristic_direction(state.global_map, state.pose, upcoming_navigation_action, core,
+                                               self.scene_extent(state, params))
         angle = self._angle_to_heuristic(state.pose, result)
         done = transition.terminated | transition.truncated
         # On the final step the new view belongs to the next episode: no area term.
@@ -334,6 +335,11 @@ class MultiON:
         values = jnp.where(inside, colors + 1, 0).astype(jnp.uint8)
         empty = jnp.zeros((size, size), jnp.uint8)
         return empty.at[jnp.clip(rows, 0, size - 1), jnp.clip(cols, 0, size - 1)].max(values)
+
+    def scene_extent(self, state: EnvState, params: EnvParams) -> jax.Array:
+        """int32[2]: the true (rows, cols) of the episode's scene in the padded bank. The heuristic
+        and the planners treat cells past it as off the grid, so nothing depends on the padding."""
+        return params.scenes.extent[params.episodes.scene_index[state.episode_index]]
 
     def _angle_to_heuristic(self, pose, result):
         camera_angle = heading_radians(pose.camera_heading.astype(jnp.float32), self.config.core.world)

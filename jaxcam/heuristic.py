@@ -103,7 +103,7 @@ def _check_inputs(global_map) -> None:
         )
 
 
-def _distance_window(global_map, agent_cell, config: CoreConfig):
+def _distance_window(global_map, agent_cell, config: CoreConfig, extent):
     """(window float32[2R+1, 2R+1] metres, origin int32[2]): geodesic distance from the agent's
     cell on the built map, exact below R cells (``geodesic.bounded_distance_field``).
 
@@ -129,6 +129,10 @@ def _distance_window(global_map, agent_cell, config: CoreConfig):
     # within R + margin of the agent, and its cut edges stay more than R cells away.
     origin = jnp.clip(agent_cell - (radius + margin), 0, jnp.array([height - size, width - size], jnp.int32))
     block = lax.dynamic_slice(global_map, (origin[0], origin[1]), (size, size))
+    # Past the scene's extent is off the grid (occupied), however much padding the bank has.
+    offsets = jnp.arange(size, dtype=jnp.int32)
+    in_scene = ((origin[0] + offsets) < extent[0])[:, None] & ((origin[1] + offsets) < extent[1])[None, :]
+    block = jnp.where(in_scene, block, jnp.uint8(2))
     local_agent = agent_cell - origin
     is_agent = (jnp.arange(size)[:, None] == local_agent[0]) & (jnp.arange(size)[None, :] == local_agent[1])
     free = geodesic.built_map_free(block, world.agent_radius, world.cell_size) | is_agent
@@ -160,12 +164,15 @@ def _coarse_distance_window(free, local_agent, radius: int, stride: int, cell_si
     return jnp.where(fine <= radius * cell_size + 1e-6, fine, jnp.inf)
 
 
-def heuristic_direction(global_map, pose, upcoming_navigation_action, config: CoreConfig) -> HeuristicResult:
+def heuristic_direction(global_map, pose, upcoming_navigation_action, config: CoreConfig,
+                        extent=None) -> HeuristicResult:
     """theta* for one environment (paper Alg. 1).
 
     global_map: uint8[H, W] (0 unexplored, 1 free, 2 occupied); pose: ``kinematics.Pose``;
     upcoming_navigation_action: int32 (FORWARD, TURN_LEFT or TURN_RIGHT), used only when no
-    point is explorable; config: static ``CoreConfig``.
+    point is explorable; config: static ``CoreConfig``; extent: int32[2], the scene's true
+    (rows, cols) in a padded bank (default the grid's): cells past it count as off the grid,
+    so the direction does not depend on how much padding the bank has (``jaxcam.buckets``).
     """
     global_map = jnp.asarray(global_map)
     _check_inputs(global_map)
@@ -188,15 +195,16 @@ def heuristic_direction(global_map, pose, upcoming_navigation_action, config: Co
     )
     point_cells = jnp.floor(point_positions[:, ::-1] / cell_size).astype(jnp.int32)  # (row, col)
 
+    extent = jnp.asarray((height, width) if extent is None else extent, jnp.int32)
     agent_cell = jnp.floor(position[::-1] / cell_size).astype(jnp.int32)
-    window, window_origin = _distance_window(global_map, agent_cell, config)
+    window, window_origin = _distance_window(global_map, agent_cell, config, extent)
     distances = geodesic.lookup_window(window, window_origin, point_cells)
 
     inside = (
         (point_cells[:, 0] >= 0)
-        & (point_cells[:, 0] < height)
+        & (point_cells[:, 0] < extent[0])
         & (point_cells[:, 1] >= 0)
-        & (point_cells[:, 1] < width)
+        & (point_cells[:, 1] < extent[1])
     )
     flat = jnp.where(inside, point_cells[:, 0] * width + point_cells[:, 1], 0)
     unexplored = inside & (global_map.reshape(-1)[flat] == 0)

@@ -109,6 +109,7 @@ def plan(
     scene_occupancy,
     core_config,
     agent_config: AgentConfig,
+    scene_extent=None,
 ):
     """(new PlannerState, navigation action int32, calls FOUND bool) for one environment.
 
@@ -118,7 +119,10 @@ def plan(
     ``goal_seen``: the current goal has been visible; ``episode_start``: this is the first
     step of an episode (fields of the previous one are dropped); ``collided``: the last
     FORWARD was blocked; ``scene_occupancy``: the ground truth, read by the oracle and by the
-    bump sensor of the collision map (only the cells the agent touched).
+    bump sensor of the collision map (only the cells the agent touched); ``scene_extent``:
+    int32[2], the scene's true (rows, cols) in a padded bank: cells past it are planned as
+    occupied (as off the grid), so plans do not depend on how much padding the bank has
+    (unexplored padding would otherwise count as navigable; ``jaxcam.buckets``).
     """
     world = core_config.world
     if navigation == "oracle":
@@ -133,7 +137,11 @@ def plan(
     shape = global_map.shape
     bumped = jnp.where(episode_start, False, planner_state.bumped)
     bumped = mark_collision(bumped, scene_occupancy, pose, collided, world)
-    global_map = jnp.where(bumped, jnp.uint8(2), global_map)
+    outside = bumped
+    if scene_extent is not None:
+        outside = outside | ((jnp.arange(shape[0])[:, None] >= scene_extent[0])
+                             | (jnp.arange(shape[1])[None, :] >= scene_extent[1]))
+    global_map = jnp.where(outside, jnp.uint8(2), global_map)
     known_obstacles = global_map == 2
     free = geodesic.built_map_free(global_map, world.agent_radius, world.cell_size)
     agent_cell = position_cell(pose.position, world.cell_size, shape)

@@ -68,7 +68,8 @@ class PlannerCameraEnv:
         planner_state, upcoming, calls_found = self._plan(planner_state, env_state, params,
                                                           episode_start=jnp.bool_(True), collided=jnp.bool_(False))
         core = self.env.config.core
-        result = heuristic.heuristic_direction(env_state.global_map, env_state.pose, upcoming, core)
+        result = heuristic.heuristic_direction(env_state.global_map, env_state.pose, upcoming, core,
+                                               self.env.scene_extent(env_state, params))
         env_state = env_state.replace(heuristic=result, angle_to_heuristic=self.env._angle_to_heuristic(
             env_state.pose, result))
         state = PlannerEnvState(env=env_state, planner=planner_state, upcoming_navigation_action=upcoming,
@@ -108,7 +109,7 @@ class PlannerCameraEnv:
             self.navigation, planner_state, env_state.global_map, env_state.pose, env_state.episode_index,
             env_state.goal_index, goal_seen, episode_start, collided, params.episodes,
             params.scenes.occupancy[params.episodes.scene_index[env_state.episode_index]], self.env.config.core,
-            self.agent_config,
+            self.agent_config, scene_extent=self.env.scene_extent(env_state, params),
         )
         if self.env.config.episode.found_rule == "oracle":
             return planner_state, action, jnp.bool_(False)
