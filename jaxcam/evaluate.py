@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import distributed
+from jaxcam import buckets, distributed
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
     CAMERA_POLICIES,
@@ -147,11 +147,18 @@ class Evaluator:
 
     def __init__(self, agent: Agent, family: str, split: str, episode_set, num_steps: int | None = None,
                  batch_size: int = 1024, *, agent_config: AgentConfig, camera: CameraPolicy | None = None,
-                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str = "oracle"):
+                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str = "oracle",
+                 num_buckets: int = 1):
         self.agent, self.family, self.split, self.episode_set = agent, family, split, episode_set
         self.mesh = mesh if mesh is not None and mesh.devices.size > 1 else None
         self.found_rule = found_rule
-        self.wrapped, self.params = build(agent, family, split, episode_set, agent_config, found_rule=found_rule)
+        self.wrapped, params = build(agent, family, split, episode_set, agent_config, found_rule=found_rule)
+        # Each bucket of scenes of similar size is swept on its own grid (one compilation per
+        # bucket); its episodes keep their indices in the set for the keys and the results.
+        if num_buckets == 1:
+            self.bucket_params, self.bucket_episodes = (params,), (np.arange(episode_set.num_episodes),)
+        else:
+            self.bucket_params, self.bucket_episodes = buckets.split_params(params, num_buckets)
         world = self.wrapped.config.core.world
         # None: the episode's own budget (WorldConfig.step_budget), after which the env truncates.
         self.num_steps = world.step_budget if num_steps is None else num_steps
@@ -160,34 +167,44 @@ class Evaluator:
         self.sweep = make_sweep(self.wrapped, self.camera, self.num_steps)
         self.batch_size = batch_size
         if self.mesh is not None:
-            self.params = distributed.replicate(self.params, self.mesh)
+            self.bucket_params = distributed.replicate(self.bucket_params, self.mesh)
 
     def __call__(self, seeds=DEFAULT_SEEDS, camera_params=None) -> dict:
         camera_params = self.camera.params if camera_params is None else camera_params
         episode_set, num_steps = self.episode_set, self.num_steps
         num_episodes = episode_set.num_episodes
-        jobs = [(seed, index) for seed in seeds for index in range(num_episodes)]
-        batch_size = min(self.batch_size, len(jobs))
-        if self.mesh is not None:  # every device gets the same share of each chunk
-            devices = self.mesh.devices.size
-            batch_size = -(-batch_size // devices) * devices
+        if self.mesh is not None:
             camera_params = distributed.replicate(camera_params, self.mesh)
-        records, curves = [], []
+        # results[job] for job = seed position * E + episode index: the order summarise expects.
+        parts: list[tuple[np.ndarray, dict, dict]] = []
         start = time.perf_counter()
-        bar = episode_module.progress_bar(len(jobs), self.progress, self.name, unit="episode")
-        for first in range(0, len(jobs), batch_size):
-            chunk = jobs[first: first + batch_size]
-            padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
-            episode_index = jnp.asarray([index for _, index in padded], jnp.int32)
-            keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed), index) for seed, index in padded])
-            if self.mesh is not None:
-                episode_index, keys = distributed.shard_batch((episode_index, keys), self.mesh)
-            record, curve = self.sweep(self.params, episode_index, keys, camera_params)
-            records.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], record))
-            curves.append(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], curve))
-            bar.update(len(chunk))
+        bar = episode_module.progress_bar(len(seeds) * num_episodes, self.progress, self.name, unit="episode")
+        for params, set_indices in zip(self.bucket_params, self.bucket_episodes, strict=True):
+            # (seed position, index in the bucket, index in the set) of every job of the bucket
+            jobs = [(position, local, int(index)) for position in range(len(seeds))
+                    for local, index in enumerate(set_indices)]
+            batch_size = min(self.batch_size, len(jobs))
+            if self.mesh is not None:  # every device gets the same share of each chunk
+                devices = self.mesh.devices.size
+                batch_size = -(-batch_size // devices) * devices
+            for first in range(0, len(jobs), batch_size):
+                chunk = jobs[first: first + batch_size]
+                padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
+                episode_index = jnp.asarray([local for _, local, _ in padded], jnp.int32)
+                keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seeds[position]), index)
+                                  for position, _, index in padded])
+                if self.mesh is not None:
+                    episode_index, keys = distributed.shard_batch((episode_index, keys), self.mesh)
+                record, curve = self.sweep(params, episode_index, keys, camera_params)
+                positions = np.asarray([position * num_episodes + index for position, _, index in chunk])
+                parts.append((positions, *(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], tree)
+                                           for tree in (record, curve))))
+                bar.update(len(chunk))
         bar.close()
         seconds = time.perf_counter() - start
+        order = np.argsort(np.concatenate([positions for positions, _, _ in parts]), kind="stable")
+        records = [jax.tree_util.tree_map(lambda *leaves: np.concatenate(leaves)[order], *[r for _, r, _ in parts])]
+        curves = [jax.tree_util.tree_map(lambda *leaves: np.concatenate(leaves)[order], *[c for _, _, c in parts])]
         summary = summarise(self.name, self.family, self.split, episode_set, list(seeds), num_steps, records, curves,
                             seconds)
         summary["device"] = jax.devices()[0].device_kind  # seconds mean little without it
@@ -227,13 +244,15 @@ def summarise(name, family, split, episode_set, seeds, num_steps, records, curve
 def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS,
                    num_steps: int | None = None, batch_size: int = 1024, *, agent_config: AgentConfig,
                    camera: CameraPolicy | None = None, progress: bool = True, name: str | None = None,
-                   mesh=None, found_rule: str = "oracle") -> dict:
+                   mesh=None, found_rule: str = "oracle", num_buckets: int = 1) -> dict:
     """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict.
     ``num_steps`` None: the step budget of the env's world config. ``mesh``
     (``jaxcam.distributed.make_mesh``) spreads each chunk's episodes over its devices. ``found_rule``:
-    who calls FOUND (``EpisodeConfig.found_rule``)."""
+    who calls FOUND (``EpisodeConfig.found_rule``). ``num_buckets``: sweep scenes of similar size on
+    grids their size (``jaxcam.buckets``); the results come back in the set's episode order."""
     return Evaluator(agent, family, split, episode_set, num_steps, batch_size, agent_config=agent_config,
-                     camera=camera, progress=progress, name=name, mesh=mesh, found_rule=found_rule)(seeds)
+                     camera=camera, progress=progress, name=name, mesh=mesh, found_rule=found_rule,
+                     num_buckets=num_buckets)(seeds)
 
 
 def one_line(summary: dict) -> str:
@@ -305,6 +324,9 @@ def parse_arguments(argv=None):
                         help="who calls FOUND: oracle (automatic within 1.5 m, the paper) or agent (the planner "
                              "calls it once its path to the seen goal is under 0.4 m; a call farther than 1.5 m "
                              "fails the episode; the reference code) (default oracle)")
+    parser.add_argument("--num-buckets", type=int, default=1,
+                        help="sweep the scenes in this many buckets of similar size, each on a grid its size "
+                             "(same episodes and results, less padding; default 1: one padded bank)")
     parser.add_argument("--out", default=None, help="write OUT.md and OUT.json (default: print only)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
@@ -315,7 +337,7 @@ def validate_arguments(arguments) -> None:
     if arguments.num_goals not in (1, 2, 3):
         raise ValueError(f"--num-goals must be 1, 2 or 3, got {arguments.num_goals}")
     for option, value in (("--steps", arguments.steps), ("--batch-size", arguments.batch_size),
-                          ("--num-episodes", arguments.num_episodes)):
+                          ("--num-episodes", arguments.num_episodes), ("--num-buckets", arguments.num_buckets)):
         if value is not None and value < 1:
             raise ValueError(f"{option} must be >= 1, got {value}")
 
@@ -367,7 +389,8 @@ def main(argv=None) -> int:
                                      arguments.steps, arguments.batch_size, agent_config=AgentConfig(),
                                      progress=not arguments.no_progress,
                                      camera=camera if agent.learned else None, name=name if agent.learned else None,
-                                     mesh=mesh, found_rule=arguments.found_rule)
+                                     mesh=mesh, found_rule=arguments.found_rule,
+                                     num_buckets=arguments.num_buckets)
             if agent.learned:
                 summary["checkpoint"] = arguments.checkpoint
             summaries.append(summary)

@@ -523,12 +523,19 @@ class Trainer:
         return jax.vmap(self.pure_update, in_axes=(0, None))(runner_states, env_params)
 
     # -------------------------------------------------------------- pieces
+    # An env with batched methods (``reset_batch(keys, params)``, ``step_batch(keys, states,
+    # actions, params)``; e.g. jaxcam's size-bucketed banks, whose envs step on grids of several
+    # shapes) steps its whole batch itself; any other env is vmapped here.
     def _reset_envs(self, key, env_params):
         keys = jax.random.split(key, self.config.num_envs)
+        if hasattr(self.env, "reset_batch"):
+            return self.env.reset_batch(keys, env_params)
         return jax.vmap(self.env.reset, in_axes=(0, None))(keys, env_params)
 
     def _step_envs(self, key, env_state, action, env_params):
         keys = jax.random.split(key, self.config.num_envs)
+        if hasattr(self.env, "step_batch"):
+            return self.env.step_batch(keys, env_state, action, env_params)
         return jax.vmap(self.env.step, in_axes=(0, 0, 0, None))(keys, env_state, action, env_params)
 
     def _check_heads(self, logits):

@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 import tyro
 
-from jaxcam import checkpoint, distributed, episodes, evaluate
+from jaxcam import buckets, checkpoint, distributed, episodes, evaluate
 from jaxcam.agents import MAPPER_OF, Agent, PlannerCameraEnv
 from jaxcam.agents.learned import expo_camera, parameter_template
 from jaxcam.agents.networks import ExpoConfig, ExpoNetwork
@@ -81,6 +81,9 @@ class TrainConfig:
     """Use only the first K scenes of the split (default: all)."""
     num_train_episodes: int = 512
     """Training episodes sampled on the split from --seed (an episode bank; resets draw from it)."""
+    num_buckets: int = 1
+    """Scene buckets of similar size, each stepped on a grid its size (jaxcam.buckets; 1: one padded bank). The
+    envs are dealt in proportion to the buckets' episodes; episodes and auto-reset stay as on the padded bank."""
     seed: int = 0
     """Seed of the network, the training episodes and the rollouts."""
     num_seeds: int = 1
@@ -173,6 +176,7 @@ class TrainConfig:
         _require(self.num_goals in (1, 2, 3), f"--num-goals must be 1, 2 or 3, got {self.num_goals}")
         _require(self.num_train_episodes >= 1, f"--num-train-episodes must be >= 1, got {self.num_train_episodes}")
         _require(self.num_seeds >= 1, f"--num-seeds must be >= 1, got {self.num_seeds}")
+        _require(self.num_buckets >= 1, f"--num-buckets must be >= 1, got {self.num_buckets}")
         _require(self.num_seeds == 1 or self.devices in (None, 1),
                  f"--num-seeds {self.num_seeds} trains the seeds side by side on one device; leave --devices out")
         for name in ("log_every", "checkpoint_every"):
@@ -275,7 +279,7 @@ def default_final_eval_episodes(total_frames: int) -> int:
 @dataclasses.dataclass
 class Setup:
     config: TrainConfig
-    env: PlannerCameraEnv
+    env: object  # PlannerCameraEnv, or a buckets.BucketedEnv of one
     env_params: object
     network: ExpoNetwork
     trainer: object
@@ -307,9 +311,10 @@ def _build(config: TrainConfig) -> Setup:
                        num_goals=config.num_goals, mapper=MAPPER_OF[agent.navigation],
                        num_episodes=config.num_train_episodes, seed=config.seed, auto_reset=True, reward="camera",
                        progress=config.progress, **config.reward_scales())
-    wrapped = PlannerCameraEnv(env, agent.navigation, config.agents)
-    network = ExpoNetwork(config.network)
     ppo = config.ppo
+    wrapped, params = buckets.make_bucketed(PlannerCameraEnv(env, agent.navigation, config.agents), params,
+                                            config.num_buckets, ppo.num_envs, mesh.devices.size)
+    network = ExpoNetwork(config.network)
     trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS)
     updates_per_chunk = max(1, min(ppo.num_updates, config.log_every // ppo.batch_size))
     if mesh.devices.size > 1:
