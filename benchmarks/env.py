@@ -12,6 +12,14 @@ rounds, with auto-reset folded in. It is timed inside one jitted ``lax.scan`` ov
 ``--steps`` steps. The baseline in the same run is ``benchmarks.numpy_baseline``, the same
 step written with NumPy and SciPy one env at a time; the table reports the ratio.
 Appends to ``benchmarks/results/env.md`` and ``env.jsonl``.
+
+``--num-buckets 1 3`` times the same step on size-bucketed banks (``jaxcam.buckets``) beside
+the padded one (1) in the same run: the envs are dealt to the buckets in proportion to their
+episodes and each bucket steps on its own grid. ``cells_per_env`` is the mean grid an env
+steps on; ``bytes_per_env_step`` is XLA's cost analysis of one compiled step (bytes accessed
+divided by the envs), and ``bandwidth_bound_steps_per_second`` what a card moving
+``--bandwidth`` bytes/s (default an H100's 3.35 TB/s) makes of it: the memory-bound ceiling
+beside the measured rate.
 """
 
 from __future__ import annotations
@@ -22,52 +30,85 @@ import jax
 import numpy as np
 
 from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled
+from jaxcam import buckets
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.config import AgentConfig
 from jaxcam.evaluate import rule_camera
 from jaxcam.registry import make
 
-COLUMNS = ["benchmark", "variant", "num_envs", "grid", "steps_per_second", "us_per_env_step", "compile_seconds",
-           "device_memory_mb", "speedup_vs_numpy"]
+COLUMNS = ["benchmark", "variant", "num_envs", "grid", "num_buckets", "cells_per_env", "steps_per_second",
+           "us_per_env_step", "compile_seconds", "device_memory_mb", "speedup_vs_numpy", "bytes_per_env_step",
+           "bandwidth_bound_steps_per_second"]
+H100_BANDWIDTH = 3.35e12  # bytes/s of an H100 SXM's HBM3 (NVIDIA's data sheet)
 
 
-def build(family: str, num_scenes: int, num_episodes: int):
-    env, params = make(family=family, split="test", num_scenes=num_scenes, num_episodes=num_episodes,
+def build(family: str, split: str, num_scenes: int | None, num_episodes: int):
+    env, params = make(family=family, split=split, num_scenes=num_scenes, num_episodes=num_episodes,
                        mapper="anticipated", reward="camera")
     return PlannerCameraEnv(env, "occant", AgentConfig()), params
 
 
-def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, numpy_rate=None):
-    camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
-    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
-    observation, state = jax.jit(jax.vmap(wrapped.reset, in_axes=(0, None)))(keys, params)
-    camera_state = jax.vmap(lambda _: camera.init())(keys)
+def bucketed(wrapped, params, num_buckets: int, num_envs: int):
+    """(BucketedEnv, tuple of bucket params): one bucket holding the padded bank when num_buckets is 1."""
+    if num_buckets == 1:
+        return buckets.BucketedEnv(wrapped, (num_envs,)), (params,)
+    return buckets.make_bucketed(wrapped, params, num_buckets, num_envs)
 
-    def one_env(params, observation, state, camera_state, key):
+
+def step_function(env, camera):
+    """(bucket params, carry, key) -> (carry, value): one step of every env (camera, then the env)."""
+
+    def step(params, carry, key):
+        observation, state, camera_state = carry
         camera_key, env_key = jax.random.split(key)
-        action, camera_state = camera.act(camera.params, observation, camera_state, camera_key)
-        observation, state, reward, terminated, truncated, info = wrapped.step(env_key, state, action, params)
-        return observation, state, camera_state, reward + info["spl"]
+        camera_keys = jax.random.split(camera_key, env.total_envs)
+        action, camera_state = jax.vmap(camera.act, in_axes=(None, 0, 0, 0))(camera.params, observation,
+                                                                              camera_state, camera_keys)
+        observation, state, reward, terminated, truncated, info = env.step_batch(
+            jax.random.split(env_key, env.total_envs), state, action, params)
+        return (observation, state, camera_state), (reward + info["spl"]).mean()
+
+    return step
+
+
+def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num_buckets: int = 1, numpy_rate=None,
+              bandwidth: float = H100_BANDWIDTH):
+    camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
+    env, bucket_params = bucketed(wrapped, params, num_buckets, num_envs)
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+    observation, state = jax.jit(env.reset_batch)(keys, bucket_params)
+    camera_state = jax.vmap(lambda _: camera.init())(keys)
+    carry = (observation, state, camera_state)
+    step = step_function(env, camera)
 
     @jax.jit
     def rollout(params, carry, key):
-        def body(carry, step_key):
-            observation, state, camera_state = carry
-            observation, state, camera_state, value = jax.vmap(one_env, in_axes=(None, 0, 0, 0, 0))(
-                params, observation, state, camera_state, jax.random.split(step_key, num_envs))
-            return (observation, state, camera_state), value.mean()
+        return jax.lax.scan(lambda carry, step_key: step(params, carry, step_key), carry, jax.random.split(key, steps))
 
-        return jax.lax.scan(body, carry, jax.random.split(key, steps))
-
-    compile_seconds, seconds = time_compiled(rollout, (params, (observation, state, camera_state),
-                                                       jax.random.PRNGKey(1)))
+    compile_seconds, seconds = time_compiled(rollout, (bucket_params, carry, jax.random.PRNGKey(1)))
     rate = num_envs * steps / seconds
     memory = device_memory_bytes()
-    writer.add(benchmark="env_step", variant="occant+heuristic", num_envs=num_envs, grid=grid,
-               steps_per_second=rate, us_per_env_step=1e6 / rate, compile_seconds=compile_seconds,
-               device_memory_mb=None if memory is None else memory / 2**20,
-               speedup_vs_numpy=None if numpy_rate is None else rate / numpy_rate)
+    step_bytes = bytes_accessed(jax.jit(step), (bucket_params, carry, jax.random.PRNGKey(1)))
+    bytes_per_env = None if step_bytes is None else step_bytes / num_envs
+    cells = sum(count * p.scenes.shape[0] * p.scenes.shape[1] for count, p in zip(env.num_envs, bucket_params,
+                                                                                  strict=True)) / num_envs
+    writer.add(benchmark="env_step", variant="occant+heuristic", num_envs=num_envs, grid=grid, num_buckets=num_buckets,
+               cells_per_env=cells, steps_per_second=rate, us_per_env_step=1e6 / rate,
+               compile_seconds=compile_seconds, device_memory_mb=None if memory is None else memory / 2**20,
+               speedup_vs_numpy=None if numpy_rate is None else rate / numpy_rate, bytes_per_env_step=bytes_per_env,
+               bandwidth_bound_steps_per_second=None if bytes_per_env is None else bandwidth / bytes_per_env)
     return rate
+
+
+def bytes_accessed(jitted, arguments) -> float | None:
+    """XLA's estimate of the bytes one call reads and writes (its cost analysis), or None."""
+    try:
+        analysis = jitted.lower(*arguments).compile().cost_analysis()
+    except Exception:  # noqa: BLE001 - a backend without cost analysis: the column stays empty
+        return None
+    if isinstance(analysis, list | tuple):
+        analysis = analysis[0] if analysis else None
+    return None if not analysis else float(analysis.get("bytes accessed", 0.0)) or None
 
 
 def bench_numpy(writer, params, num_envs: int, steps: int, grid: str):
@@ -86,24 +127,32 @@ def bench_numpy(writer, params, num_envs: int, steps: int, grid: str):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--family", default="transfer", help="scene family (default transfer: 128x128 houses)")
-    parser.add_argument("--num-scenes", type=int, default=16)
+    parser.add_argument("--split", default="test", help="split of the family (default test; houseexpo train: "
+                                                        "the training bank)")
+    parser.add_argument("--num-scenes", type=int, default=16, help="first K scenes of the split (0: all)")
     parser.add_argument("--num-episodes", type=int, default=256)
     parser.add_argument("--batches", type=int, nargs="+", default=[16, 64, 256])
+    parser.add_argument("--num-buckets", type=int, nargs="+", default=[1],
+                        help="scene buckets to time, each in the same run (1: the padded bank; e.g. 1 3)")
     parser.add_argument("--steps", type=int, default=32)
     parser.add_argument("--no-baseline", action="store_true", help="skip the NumPy baseline")
     parser.add_argument("--baseline-envs", type=int, default=16, help="envs for the NumPy baseline (default 16)")
     parser.add_argument("--baseline-steps", type=int, default=10)
+    parser.add_argument("--bandwidth", type=float, default=H100_BANDWIDTH,
+                        help="memory bandwidth in bytes/s for the memory-bound ceiling (default an H100's 3.35e12)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("env", COLUMNS)
     writer.header()
-    wrapped, params = build(arguments.family, arguments.num_scenes, arguments.num_episodes)
-    grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}"
+    wrapped, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes)
+    grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
     numpy_rate = None
     if not arguments.no_baseline:
         # A NumPy loop's rate does not depend on the batch (one env after the other).
         numpy_rate = bench_numpy(writer, params, arguments.baseline_envs, arguments.baseline_steps, grid)
     for num_envs in arguments.batches:
-        bench_jax(writer, wrapped, params, num_envs, arguments.steps, grid, numpy_rate)
+        for num_buckets in arguments.num_buckets:
+            bench_jax(writer, wrapped, params, num_envs, arguments.steps, grid, num_buckets, numpy_rate,
+                      arguments.bandwidth)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

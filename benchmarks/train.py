@@ -17,6 +17,9 @@ split by ``jaxcam.distributed``) and ``scaling_efficiency`` is the rate over the
 times the one-device rate. With ``--num-seeds`` the training seeds run side by side in one program
 (``python -m jaxcam.train --num-seeds``): ``num_envs`` is per seed, the rate counts the frames of
 all seeds, and ``seed_cost`` is the time of an update against the one-seed update of the same call.
+``--num-buckets 1 3`` trains on size-bucketed scene banks (``python -m jaxcam.train --num-buckets``)
+beside the padded bank (1, measured first) in the same call; ``bucket_speedup`` is the rate over
+the padded bank's at the same envs.
 Appends to ``benchmarks/results/train.md`` and ``train.jsonl``.
 """
 
@@ -32,7 +35,8 @@ from jaxcam.ppo import PPOConfig, make_trainer
 from jaxcam.train import INFO_KEYS, TrainConfig, build, chunk_runner, initial_runner_state
 
 COLUMNS = ["benchmark", "variant", "num_envs", "devices", "grid", "steps_per_second", "us_per_env_step",
-           "compile_seconds", "rollout_share", "scaling_efficiency", "num_seeds", "seed_cost", "device_memory_mb"]
+           "compile_seconds", "rollout_share", "scaling_efficiency", "num_seeds", "seed_cost", "num_buckets",
+           "bucket_speedup", "device_memory_mb"]
 
 
 def with_epochs(setup, unroll_epochs: bool | None):
@@ -48,7 +52,7 @@ def with_epochs(setup, unroll_epochs: bool | None):
 
 
 def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, single_device_rate=None,
-          unroll_epochs: bool | None = None, one_seed_update_seconds=None) -> tuple[float, float]:
+          unroll_epochs: bool | None = None, one_seed_update_seconds=None, padded_rate=None) -> tuple[float, float]:
     """Measure one config; (frames/s, seconds per update)."""
     setup = with_epochs(build(config), unroll_epochs)
     trainer = setup.trainer
@@ -71,7 +75,9 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
         _, rollout_seconds = time_compiled(trainer.collect, (runner_state,), minimum_seconds=0.5, minimum_calls=2)
     rate = trainer.config.batch_size * config.num_seeds / seconds
     memory = device_memory_bytes()
-    grid = "x".join(str(n) for n in setup.env_params.scenes.shape) + f" {config.family}/{config.split}"
+    banks = setup.env_params if isinstance(setup.env_params, tuple) else (setup.env_params,)
+    shapes = " + ".join("x".join(str(n) for n in bank.scenes.shape) for bank in banks)
+    grid = f"{shapes} {config.family}/{config.split}"
     epochs = "unrolled" if trainer.unroll_epochs else "scanned"
     variant = (f"{config.agent} ({geodesic.sweep_layout().label()}), {config.ppo.num_steps}-step rollouts, "
                f"epochs {epochs}")
@@ -82,6 +88,7 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
                scaling_efficiency=None if single_device_rate is None else rate / (devices * single_device_rate),
                num_seeds=config.num_seeds,
                seed_cost=None if one_seed_update_seconds is None else seconds / one_seed_update_seconds,
+               num_buckets=config.num_buckets, bucket_speedup=None if padded_rate is None else rate / padded_rate,
                device_memory_mb=None if memory is None else memory / 2**20)
     return rate, seconds
 
@@ -101,6 +108,8 @@ def main(argv=None):
                         help="device counts to measure; batches are then envs per device (default 1)")
     parser.add_argument("--num-seeds", type=int, nargs="+", default=[1],
                         help="training seeds side by side (one device); 1 is measured first as the baseline")
+    parser.add_argument("--num-buckets", type=int, nargs="+", default=[1],
+                        help="scene buckets (jaxcam.buckets) to train on, one device; 1 (the padded bank) first")
     parser.add_argument("--num-train-episodes", type=int, default=32,
                         help="episode bank size (the step cost does not depend on it; sampling does)")
     arguments = parser.parse_args(argv)
@@ -126,6 +135,9 @@ def main(argv=None):
                 for num_seeds in sorted(set(arguments.num_seeds) - {1}):
                     bench(writer, dataclasses.replace(config, num_seeds=num_seeds).validate(),
                           arguments.updates_per_chunk, arguments.repeats, None, unroll, update_seconds)
+                for num_buckets in sorted(set(arguments.num_buckets) - {1}):
+                    bench(writer, dataclasses.replace(config, num_buckets=num_buckets).validate(),
+                          arguments.updates_per_chunk, arguments.repeats, None, unroll, padded_rate=rate)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
-#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain tables headroom foundrule
-#     benchseeds train (default: bench benchplanner benchtrain tables train)
+#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain benchbuckets tables headroom
+#     foundrule benchseeds train (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
 # come back from $OUT). The tables resume: agents already in experiments/results/table3_*.json are kept.
@@ -26,7 +26,8 @@ STAGES=${*:-bench benchplanner benchtrain tables train}
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/pack/gpu.txt"
 python -c "import jax; print('jax', jax.__version__, jax.devices())" | tee -a "$OUT/pack/gpu.txt"
 pack() {
-  cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* "$OUT/pack/results/" 2>/dev/null
+  cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* \
+    benchmarks/results/profile.* "$OUT/pack/results/" 2>/dev/null
   cp experiments/results/table3_* "$OUT/pack/experiments/" 2>/dev/null
   # Every run file but the weights (a several-seed run keeps each seed's in runs/NAME/seed-<s>/).
   [ -d runs ] && find runs -type f ! -name "checkpoint.npz" ! -name "policy.npz" ! -name "*.partial" \
@@ -73,7 +74,16 @@ run_stage() {
     benchseeds)
       # What N training seeds side by side cost against one (seed_cost), at the paper's 36 envs.
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.train --batches 36 --num-seeds 1 3 --num-train-episodes 64 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, tables, headroom, foundrule, benchseeds, train)" ;;
+    benchbuckets)
+      # Size-bucketed scene banks against the padded one, same call (issue 15): the full step on the houseexpo
+      # train bank, training frames/s, compile time, and the profile of one update (top operations).
+      stage "${BENCH_LIMIT:-200}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
+        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 1 3
+      stage "${BENCH_LIMIT:-300}" python -m benchmarks.train --batches 128 1024 4096 --num-train-episodes 64 \
+        --num-buckets 1 3
+      stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
+        --top 25 ;;
+    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, benchbuckets, tables, headroom, foundrule, benchseeds, train)" ;;
   esac
 }
 train_run() {

@@ -198,10 +198,3 @@ def make_bucketed(env, params: EnvParams, num_buckets: int, num_envs: int, multi
     counts = envs_per_bucket([indices.size for indices in episode_indices], num_envs, multiple)
     return BucketedEnv(env, counts), bucket_params
 
-
-def padded_cells(params) -> int:
-    """Grid cells one step over the envs' banks touches per env of each bank (padded bank: its
-    H x W; a bucket tuple: the list of theirs), for the benchmarks' byte counts."""
-    if isinstance(params, tuple):
-        return [int(np.prod(p.scenes.shape)) for p in params]
-    return [int(np.prod(params.scenes.shape))]
