@@ -488,7 +488,8 @@ class RunDirectory:
         return target
 
     def check_config(self, config: TrainConfig) -> None:
-        saved = saved_train_fields(checkpoint.read_json(self.path / checkpoint.CONFIG))
+        # A config.json written before --num-buckets existed trained on the padded bank (1).
+        saved = {"num_buckets": 1, **saved_train_fields(checkpoint.read_json(self.path / checkpoint.CONFIG))}
         current = json.loads(json.dumps(config.identity()))
         differing = sorted(name for name in set(saved) | set(current)
                            if name not in SCHEDULE_FIELDS and saved.get(name) != current.get(name))
