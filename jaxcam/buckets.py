@@ -111,21 +111,27 @@ def split_params(params: EnvParams, num_buckets: int) -> tuple[tuple[EnvParams, 
 
 
 def envs_per_bucket(episode_counts: Sequence[int], num_envs: int, multiple: int = 1) -> tuple[int, ...]:
-    """Envs of each bucket, in proportion to its episodes (largest remainder), each at least
-    ``multiple`` and a multiple of it (the devices the envs are spread over), summing to ``num_envs``."""
+    """Envs of each bucket, in proportion to its episodes, each at least ``multiple`` and a
+    multiple of it (the devices the envs are spread over), summing to ``num_envs``.
+
+    Largest remainder on the quotas (in units of ``multiple``): within one unit of its quota
+    unless the minimum of one unit lifts a small bucket, whose unit is then taken from the
+    bucket furthest above its quota (within two units)."""
     counts = np.asarray(episode_counts, np.float64)
     buckets = counts.size
     if num_envs % multiple or num_envs < buckets * multiple:
         raise ValueError(f"{num_envs} envs cannot be dealt to {buckets} scene buckets in multiples of {multiple}; "
                          f"pass --num-envs as a multiple of {multiple} and at least {buckets * multiple}, or fewer "
                          "--num-buckets")
-    units, spare = num_envs // multiple, num_envs // multiple - buckets
-    share = spare * counts / counts.sum()
-    given = np.floor(share).astype(np.int64)
-    order = np.argsort(-(share - given), kind="stable")
-    given[order[: spare - int(given.sum())]] += 1
-    assert int(given.sum()) + buckets == units
-    return tuple(int(multiple * (1 + extra)) for extra in given)
+    units = num_envs // multiple
+    quota = units * counts / counts.sum()
+    given = np.maximum(1, np.floor(quota)).astype(np.int64)
+    while given.sum() > units:  # minimums lifted small buckets: take from the one furthest above its quota
+        above = np.where(given > 1, given - quota, -np.inf)
+        given[int(np.argmax(above))] -= 1
+    while given.sum() < units:  # the rest by largest remainder
+        given[int(np.argmax(quota - given))] += 1
+    return tuple(int(multiple * count) for count in given)
 
 
 def _concatenate(trees):

@@ -107,9 +107,13 @@ def test_envs_are_dealt_in_proportion_to_episodes(episode_counts, multiple, extr
     counts = buckets.envs_per_bucket(episode_counts, num_envs, multiple)
     assert sum(counts) == num_envs
     assert all(count >= multiple and count % multiple == 0 for count in counts)
-    share = np.asarray(episode_counts) / sum(episode_counts)
-    # One env per bucket is given first, the rest by largest remainder: within two device shares.
-    assert np.all(np.abs(np.asarray(counts) - num_envs * share) <= 2 * multiple + 1e-9)
+    quota = num_envs * np.asarray(episode_counts) / sum(episode_counts)
+    counts = np.asarray(counts)
+    # Within one device share of the quota, plus what the minimum of one share lifted small buckets by
+    # (taken from the others); a bucket left at the minimum had a quota under two shares.
+    lifted = np.maximum(0.0, multiple - quota).sum()
+    assert np.all(np.abs(counts - quota) < multiple + lifted + 1e-9), (counts, quota)
+    assert np.all(quota[counts == multiple] < 2 * multiple + lifted + 1e-9), (counts, quota)
 
 
 def test_too_few_envs_for_the_buckets_is_a_clear_error():
