@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
-#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain tables large headroom
-#     foundrule benchseeds benchmjx robustness train benche2e e2e tableb (default: bench benchplanner benchtrain
-#     tables train)
+#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain benchbuckets tables large
+#     headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb (default: bench benchplanner
+#     benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
 # come back from $OUT). The tables resume: agents already in experiments/results/table3_*.json are kept.
@@ -31,7 +31,8 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/pack/
 python -c "import jax; print('jax', jax.__version__, jax.devices())" | tee -a "$OUT/pack/gpu.txt"
 pack() {
   cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* \
-    benchmarks/results/mjx.* benchmarks/results/end_to_end.* "$OUT/pack/results/" 2>/dev/null
+    benchmarks/results/mjx.* benchmarks/results/end_to_end.* \
+    benchmarks/results/profile.* "$OUT/pack/results/" 2>/dev/null
   cp experiments/results/table3_* experiments/results/robustness_* experiments/results/tableB_* \
     "$OUT/pack/experiments/" 2>/dev/null
   # Every run file but the weights (a several-seed run keeps each seed's in runs/NAME/seed-<s>/).
@@ -105,8 +106,17 @@ run_stage() {
       # Table B: the planner agents with four fixed cameras (every view mapped) beside one fixed camera.
       stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family houseexpo \
         --agents occant+fixed occant+four fbe+fixed fbe+four --out experiments/results/tableB_houseexpo ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, tables, large, headroom, foundrule, benchseeds," \
-      "benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
+    benchbuckets)
+      # Size-bucketed scene banks against the padded one, same call (issue 15): the full step on the houseexpo
+      # train bank, training frames/s, compile time, and the profile of one update (top operations).
+      stage "${BENCH_LIMIT:-200}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
+        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 1 3
+      stage "${BENCH_LIMIT:-300}" python -m benchmarks.train --batches 128 1024 4096 --num-train-episodes 64 \
+        --num-buckets 1 3
+      stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
+        --top 25 ;;
+    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, benchbuckets, tables, large, headroom, foundrule," \
+      "benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }
 train_run() {

@@ -48,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 import tyro
 
-from jaxcam import checkpoint, distributed, episodes, evaluate
+from jaxcam import buckets, checkpoint, distributed, episodes, evaluate
 from jaxcam.agents import MAPPER_OF, Agent, PlannerCameraEnv
 from jaxcam.agents.end_to_end import EndToEndConfig, EndToEndEnv, env_config
 from jaxcam.agents.learned import learned_network, policy_of, weights_template
@@ -89,6 +89,9 @@ class TrainConfig:
     """Use only the first K scenes of the split (default: all)."""
     num_train_episodes: int = 512
     """Training episodes sampled on the split from --seed (an episode bank; resets draw from it)."""
+    num_buckets: int = 1
+    """Scene buckets of similar size, each stepped on a grid its size (jaxcam.buckets; 1: one padded bank). The
+    envs are dealt in proportion to the buckets' episodes; episodes and auto-reset stay as on the padded bank."""
     seed: int = 0
     """Seed of the network, the training episodes and the rollouts."""
     num_seeds: int = 1
@@ -185,6 +188,7 @@ class TrainConfig:
         _require(self.num_goals in (1, 2, 3), f"--num-goals must be 1, 2 or 3, got {self.num_goals}")
         _require(self.num_train_episodes >= 1, f"--num-train-episodes must be >= 1, got {self.num_train_episodes}")
         _require(self.num_seeds >= 1, f"--num-seeds must be >= 1, got {self.num_seeds}")
+        _require(self.num_buckets >= 1, f"--num-buckets must be >= 1, got {self.num_buckets}")
         _require(self.num_seeds == 1 or self.devices in (None, 1),
                  f"--num-seeds {self.num_seeds} trains the seeds side by side on one device; leave --devices out")
         for name in ("log_every", "checkpoint_every"):
@@ -297,7 +301,7 @@ def default_final_eval_episodes(total_frames: int) -> int:
 @dataclasses.dataclass
 class Setup:
     config: TrainConfig
-    env: PlannerCameraEnv | EndToEndEnv
+    env: object  # PlannerCameraEnv or EndToEndEnv, or a buckets.BucketedEnv of one
     env_params: object
     network: object  # ExpoNetwork or EndToEndNetwork (jaxcam.agents.learned.learned_network)
     trainer: object
@@ -325,9 +329,10 @@ def _build(config: TrainConfig) -> Setup:
     agent = config.parsed_agent
     mesh = distributed.make_mesh(1 if config.num_seeds > 1 else config.devices)
     distributed.check_divisible(config.ppo.num_envs, mesh, "--num-envs")
-    wrapped, params = training_env(config)
-    network = learned_network(agent.navigation, agent.camera, config.network, config.end_to_end, config.num_goals)
     ppo = config.ppo
+    wrapped, params = buckets.make_bucketed(*training_env(config), config.num_buckets, ppo.num_envs,
+                                            mesh.devices.size)
+    network = learned_network(agent.navigation, agent.camera, config.network, config.end_to_end, config.num_goals)
     trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS)
     updates_per_chunk = max(1, min(ppo.num_updates, config.log_every // ppo.batch_size))
     if mesh.devices.size > 1:
@@ -523,7 +528,8 @@ class RunDirectory:
         return target
 
     def check_config(self, config: TrainConfig) -> None:
-        saved = saved_train_fields(checkpoint.read_json(self.path / checkpoint.CONFIG))
+        # A config.json written before --num-buckets existed trained on the padded bank (1).
+        saved = {"num_buckets": 1, **saved_train_fields(checkpoint.read_json(self.path / checkpoint.CONFIG))}
         current = json.loads(json.dumps(config.identity()))
         differing = sorted(name for name in set(saved) | set(current)
                            if name not in SCHEDULE_FIELDS and saved.get(name) != current.get(name))
