@@ -179,7 +179,7 @@ def test_four_cameras_render_the_four_single_camera_views_and_map_them_all(param
         # Fused into the jitted reset, the depth may differ from the op-by-op render in its last bits.
         np.testing.assert_allclose(observation["depth"][index], depth, rtol=1e-6, atol=1e-6)
         turned = sense(single_state.replace(pose=pose, global_map=jnp.zeros_like(single_state.global_map),
-                                            goals_seen=jnp.zeros_like(single_state.goals_seen)), params)
+                                            goals_seen=jnp.zeros_like(single_state.goals_seen)), params, key)
         maps.append(np.asarray(turned.global_map))
         seen.append(np.asarray(turned.goals_seen))
     # The depth mapper registers by scatter-max, so the rig's map is the cell-wise max of its four views'.
