@@ -24,12 +24,11 @@ Appends to ``benchmarks/results/end_to_end.md`` and ``end_to_end.jsonl``.
 from __future__ import annotations
 
 import argparse
-import time
 
 import jax
 import jax.numpy as jnp
 
-from benchmarks.harness import ResultWriter, block, device_memory_bytes, time_compiled
+from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled, time_training_chunks
 from jaxcam import sensors
 from jaxcam.episodes import cell_centres
 from jaxcam.ppo import PPOConfig
@@ -55,16 +54,8 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int) -> 
     setup = build(config)
     trainer, wrapped, params = setup.trainer, setup.env, setup.env_params
     runner_state = initial_runner_state(setup, config)
-    block(runner_state)
-    start = time.perf_counter()
-    runner_state, _ = setup.run_chunk(runner_state, updates_per_chunk)
-    block(runner_state)
-    compile_seconds = time.perf_counter() - start
-    start = time.perf_counter()
-    for _ in range(repeats):
-        runner_state, _ = setup.run_chunk(runner_state, updates_per_chunk)
-    block(runner_state)
-    update_seconds = (time.perf_counter() - start) / (repeats * updates_per_chunk)
+    runner_state, compile_seconds, update_seconds = time_training_chunks(setup.run_chunk, runner_state,
+                                                                         updates_per_chunk, repeats)
     step_seconds = update_seconds / config.ppo.num_steps  # per rollout step of all envs
 
     _, rollout_seconds = time_compiled(trainer.collect, (runner_state,), minimum_seconds=0.5, minimum_calls=2)

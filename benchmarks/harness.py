@@ -149,3 +149,18 @@ def _format(value) -> str:
             return f"{value:,.0f}"
         return f"{value:.3g}"
     return str(value)
+
+
+def time_training_chunks(run_chunk, runner_state, updates_per_chunk: int, repeats: int):
+    """(runner state, compile seconds, seconds per update) of a trainer's compiled chunk
+    (``jaxcam.train.chunk_runner``): the first call compiles, the next ``repeats`` are timed."""
+    block(runner_state)
+    start = time.perf_counter()
+    runner_state, _ = run_chunk(runner_state, updates_per_chunk)
+    block(runner_state)
+    compile_seconds = time.perf_counter() - start
+    start = time.perf_counter()
+    for _ in range(repeats):
+        runner_state, _ = run_chunk(runner_state, updates_per_chunk)
+    block(runner_state)
+    return runner_state, compile_seconds, (time.perf_counter() - start) / (repeats * updates_per_chunk)

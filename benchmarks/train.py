@@ -27,9 +27,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 
-from benchmarks.harness import ResultWriter, block, device_memory_bytes, time_compiled
+from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled, time_training_chunks
 from jaxcam import distributed, geodesic
 from jaxcam.ppo import PPOConfig, make_trainer
 from jaxcam.train import INFO_KEYS, TrainConfig, build, chunk_runner, initial_runner_state
@@ -60,16 +59,8 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
     devices = setup.mesh.devices.size
     if devices > 1:
         runner_state = distributed.shard_runner_state(runner_state, setup.mesh)
-    block(runner_state)
-    start = time.perf_counter()
-    runner_state, _ = setup.run_chunk(runner_state, updates_per_chunk)
-    block(runner_state)
-    compile_seconds = time.perf_counter() - start
-    start = time.perf_counter()
-    for _ in range(repeats):
-        runner_state, _ = setup.run_chunk(runner_state, updates_per_chunk)
-    block(runner_state)
-    seconds = (time.perf_counter() - start) / (repeats * updates_per_chunk)
+    runner_state, compile_seconds, seconds = time_training_chunks(setup.run_chunk, runner_state, updates_per_chunk,
+                                                                  repeats)
     rollout_seconds = 0.0
     if devices == 1 and config.num_seeds == 1:  # the rollout alone, to split the update's time (not sharded)
         _, rollout_seconds = time_compiled(trainer.collect, (runner_state,), minimum_seconds=0.5, minimum_calls=2)
