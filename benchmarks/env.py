@@ -29,7 +29,7 @@ import argparse
 import jax
 import numpy as np
 
-from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled
+from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
 from jaxcam import buckets
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.config import AgentConfig
@@ -100,17 +100,6 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     return rate
 
 
-def bytes_accessed(jitted, arguments) -> float | None:
-    """XLA's estimate of the bytes one call reads and writes (its cost analysis), or None."""
-    try:
-        analysis = jitted.lower(*arguments).compile().cost_analysis()
-    except Exception:  # noqa: BLE001 - a backend without cost analysis: the column stays empty
-        return None
-    if isinstance(analysis, list | tuple):
-        analysis = analysis[0] if analysis else None
-    return None if not analysis else float(analysis.get("bytes accessed", 0.0)) or None
-
-
 def bench_numpy(writer, params, num_envs: int, steps: int, grid: str):
     from benchmarks import numpy_baseline
 
@@ -145,14 +134,15 @@ def main(argv=None):
     writer.header()
     wrapped, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes)
     grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
-    numpy_rate = None
-    if not arguments.no_baseline:
-        # A NumPy loop's rate does not depend on the batch (one env after the other).
-        numpy_rate = bench_numpy(writer, params, arguments.baseline_envs, arguments.baseline_steps, grid)
-    for num_envs in arguments.batches:
-        for num_buckets in arguments.num_buckets:
-            bench_jax(writer, wrapped, params, num_envs, arguments.steps, grid, num_buckets, numpy_rate,
-                      arguments.bandwidth)
+    with keeping_rows(writer):
+        numpy_rate = None
+        if not arguments.no_baseline:
+            # A NumPy loop's rate does not depend on the batch (one env after the other).
+            numpy_rate = bench_numpy(writer, params, arguments.baseline_envs, arguments.baseline_steps, grid)
+        for num_envs in arguments.batches:
+            for num_buckets in arguments.num_buckets:
+                bench_jax(writer, wrapped, params, num_envs, arguments.steps, grid, num_buckets, numpy_rate,
+                          arguments.bandwidth)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

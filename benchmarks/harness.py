@@ -9,6 +9,7 @@ and the machine, so every number in the repository says where it came from.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import os
@@ -86,12 +87,39 @@ def time_compiled(function: Callable, arguments: tuple, minimum_seconds: float =
             return compile_seconds, elapsed / calls
 
 
+def bytes_accessed(jitted, arguments) -> float | None:
+    """XLA's estimate of the bytes one call reads and writes (its cost analysis), or None."""
+    try:
+        analysis = jitted.lower(*arguments).compile().cost_analysis()
+    except Exception:  # noqa: BLE001 - a backend without cost analysis: the column stays empty
+        return None
+    if isinstance(analysis, list | tuple):
+        analysis = analysis[0] if analysis else None
+    return None if not analysis else float(analysis.get("bytes accessed", 0.0)) or None
+
+
 def device_memory_bytes() -> int | None:
     """Peak bytes in use on the first device, where the backend reports it (GPU), else None."""
     stats = jax.devices()[0].memory_stats() if hasattr(jax.devices()[0], "memory_stats") else None
     if not stats:
         return None
     return int(stats.get("peak_bytes_in_use", stats.get("bytes_in_use", 0)))
+
+
+@contextlib.contextmanager
+def keeping_rows(writer: ResultWriter):
+    """Ends the measuring early, keeping the rows so far, when the run is interrupted (a stage's
+    time limit in experiments/gpu_session.sh sends SIGINT) or a size does not fit in device
+    memory; the caller writes them after the ``with``."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        print(f"interrupted: keeping the {len(writer.records)} rows measured", flush=True)
+    except jax.errors.JaxRuntimeError as error:
+        if "RESOURCE_EXHAUSTED" not in str(error):
+            raise
+        print(f"out of device memory ({str(error).splitlines()[0][:200]}): keeping the {len(writer.records)} rows "
+              "measured; the larger sizes were not run", flush=True)
 
 
 class ResultWriter:

@@ -19,11 +19,12 @@ log-depth "lines" round, since removed (the sweep in 8-row blocks won on the H10
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 
-from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled
+from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
 from jaxcam import geodesic
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.agents.planners import MAPPER_OF, plan
@@ -31,7 +32,18 @@ from jaxcam.config import AgentConfig
 from jaxcam.registry import make
 
 COLUMNS = ["benchmark", "variant", "num_envs", "grid", "steps_per_second", "us_per_env_step", "ms_per_call",
-           "compile_seconds", "device_memory_mb"]
+           "compile_seconds", "bytes_per_env_step", "device_memory_mb"]
+
+
+# The column-sweep and diagonal-cost choices of ``geodesic.SweepLayout``, on the backend's batch layout and
+# rows per iteration: "transposed" sweeps the columns on a transposed copy, "costs" reads precomputed
+# diagonal costs (the other way derives them per line from the free grid).
+LAYOUT_VARIANTS = {
+    "transposed+costs": dict(transposed_columns=True, precomputed_costs=True),
+    "transposed": dict(transposed_columns=True, precomputed_costs=False),
+    "direct+costs": dict(transposed_columns=False, precomputed_costs=True),
+    "direct": dict(transposed_columns=False, precomputed_costs=False),
+}
 
 
 def bench(writer, navigation: str, env, params, num_envs: int, agent_config: AgentConfig, grid: str) -> float:
@@ -47,11 +59,13 @@ def bench(writer, navigation: str, env, params, num_envs: int, agent_config: Age
 
     step = jax.jit(jax.vmap(one_env))
     compile_seconds, seconds = time_compiled(step, (state.planner, state.env))
+    bytes_per_call = bytes_accessed(step, (state.planner, state.env))
     rate = num_envs / seconds
     memory = device_memory_bytes()
     variant = f"{navigation} {geodesic.sweep_layout().label()}"
     writer.add(benchmark="plan_step", variant=variant, num_envs=num_envs, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, ms_per_call=1e3 * seconds, compile_seconds=compile_seconds,
+               bytes_per_env_step=None if bytes_per_call is None else bytes_per_call / num_envs,
                device_memory_mb=None if memory is None else memory / 2**20)
     return rate
 
@@ -63,6 +77,8 @@ def main(argv=None):
     parser.add_argument("--split", default="train", help="scene split whose bank shape is measured (default train)")
     parser.add_argument("--batches", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--num-episodes", type=int, default=16, help="episodes in the bank (the cost ignores it)")
+    parser.add_argument("--layouts", nargs="+", default=["backend"], choices=["backend", *LAYOUT_VARIANTS, "all"],
+                        help="sweep layouts to time (default: the backend's; all: the four LAYOUT_VARIANTS)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("planner", COLUMNS)
     writer.header()
@@ -71,8 +87,15 @@ def main(argv=None):
     grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
     agent_config = AgentConfig()
     agent_config.validate()
-    for num_envs in arguments.batches:
-        bench(writer, arguments.navigation, env, params, num_envs, agent_config, grid)
+    with keeping_rows(writer):
+        names = list(LAYOUT_VARIANTS) if "all" in arguments.layouts else arguments.layouts
+        for num_envs in arguments.batches:
+            for name in names:
+                layout = geodesic.sweep_layout()
+                if name != "backend":
+                    layout = dataclasses.replace(layout, **LAYOUT_VARIANTS[name])
+                with geodesic.layout_override(layout):
+                    bench(writer, arguments.navigation, env, params, num_envs, agent_config, grid)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import jax
 
-from benchmarks.harness import ResultWriter, block
+from benchmarks.harness import ResultWriter, block, keeping_rows
 from jaxcam.ppo import PPOConfig
 from jaxcam.train import TrainConfig, build, initial_runner_state
 
@@ -139,29 +139,30 @@ def main(argv=None):
     arguments = parser.parse_args(argv)
     writer = ResultWriter("profile", COLUMNS)
     writer.header()
-    for num_buckets in arguments.num_buckets:
-        batch = arguments.num_envs * arguments.num_steps
-        config = TrainConfig.flat(
-            agent=arguments.agent, family=arguments.family, split=arguments.split,
-            num_scenes=arguments.num_scenes or None, num_envs=arguments.num_envs, num_steps=arguments.num_steps,
-            num_buckets=num_buckets, num_train_episodes=32, total_frames=batch * 4, log_every=batch, eval_every=0,
-            final_eval=False, progress=False,
-            num_minibatches=min(PPOConfig.num_minibatches, arguments.num_envs)).validate()
-        times, sources = profile(config)
-        total = sum(times.values()) or 1.0
-        variant = (f"{arguments.agent}, {arguments.num_envs} envs x {arguments.num_steps} steps, "
-                   f"{num_buckets} bucket(s), {arguments.family}/{arguments.split}")
-        for rank, (operation, microseconds) in enumerate(times.most_common(arguments.top), 1):
-            op_name, where = sources.get(operation, ("", ""))
-            source = f"{where} ({op_name.split('/')[-1]})" if where else op_name or "-"
-            writer.add(benchmark="update_operations", variant=variant, rank=rank, operation=operation, source=source,
-                       milliseconds=microseconds / 1e3, share=microseconds / total)
-        by_source = collections.Counter()
-        for operation, microseconds in times.items():
-            by_source[sources.get(operation, ("", "unknown"))[1] or "unknown"] += microseconds
-        for rank, (where, microseconds) in enumerate(by_source.most_common(arguments.top), 1):
-            writer.add(benchmark="by_source", variant=variant, rank=rank, operation="-", source=where,
-                       milliseconds=microseconds / 1e3, share=microseconds / total)
+    with keeping_rows(writer):
+        for num_buckets in arguments.num_buckets:
+            batch = arguments.num_envs * arguments.num_steps
+            config = TrainConfig.flat(
+                agent=arguments.agent, family=arguments.family, split=arguments.split,
+                num_scenes=arguments.num_scenes or None, num_envs=arguments.num_envs, num_steps=arguments.num_steps,
+                num_buckets=num_buckets, num_train_episodes=32, total_frames=batch * 4, log_every=batch, eval_every=0,
+                final_eval=False, progress=False,
+                num_minibatches=min(PPOConfig.num_minibatches, arguments.num_envs)).validate()
+            times, sources = profile(config)
+            total = sum(times.values()) or 1.0
+            variant = (f"{arguments.agent}, {arguments.num_envs} envs x {arguments.num_steps} steps, "
+                       f"{num_buckets} bucket(s), {arguments.family}/{arguments.split}")
+            for rank, (operation, microseconds) in enumerate(times.most_common(arguments.top), 1):
+                op_name, where = sources.get(operation, ("", ""))
+                source = f"{where} ({op_name.split('/')[-1]})" if where else op_name or "-"
+                writer.add(benchmark="update_operations", variant=variant, rank=rank, operation=operation,
+                           source=source, milliseconds=microseconds / 1e3, share=microseconds / total)
+            by_source = collections.Counter()
+            for operation, microseconds in times.items():
+                by_source[sources.get(operation, ("", "unknown"))[1] or "unknown"] += microseconds
+            for rank, (where, microseconds) in enumerate(by_source.most_common(arguments.top), 1):
+                writer.add(benchmark="by_source", variant=variant, rank=rank, operation="-", source=where,
+                           milliseconds=microseconds / 1e3, share=microseconds / total)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled, time_training_chunks
+from benchmarks.harness import ResultWriter, device_memory_bytes, keeping_rows, time_compiled, time_training_chunks
 from jaxcam import distributed, geodesic
 from jaxcam.ppo import PPOConfig, make_trainer
 from jaxcam.train import INFO_KEYS, TrainConfig, build, chunk_runner, initial_runner_state
@@ -108,27 +108,28 @@ def main(argv=None):
     writer.header()
     unroll_choices = {"auto": [None], "yes": [True], "no": [False], "both": [True, False]}[arguments.unroll]
     combinations = [(n, u) for n in arguments.batches for u in unroll_choices]
-    for per_device, unroll in combinations:
-        single_device_rate = None
-        for devices in arguments.devices:
-            num_envs = per_device * devices
-            batch = num_envs * arguments.num_steps
-            config = TrainConfig.flat(
-                agent=arguments.agent, family=arguments.family, split=arguments.split,
-                num_envs=num_envs, num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
-                total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
-                log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
-                num_minibatches=min(PPOConfig.num_minibatches, num_envs), devices=devices)
-            rate, update_seconds = bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats,
-                                         single_device_rate, unroll)
-            if devices == 1:
-                single_device_rate = rate
-                for num_seeds in sorted(set(arguments.num_seeds) - {1}):
-                    bench(writer, dataclasses.replace(config, num_seeds=num_seeds).validate(),
-                          arguments.updates_per_chunk, arguments.repeats, None, unroll, update_seconds)
-                for num_buckets in sorted(set(arguments.num_buckets) - {1}):
-                    bench(writer, dataclasses.replace(config, num_buckets=num_buckets).validate(),
-                          arguments.updates_per_chunk, arguments.repeats, None, unroll, padded_rate=rate)
+    with keeping_rows(writer):
+        for per_device, unroll in combinations:
+            single_device_rate = None
+            for devices in arguments.devices:
+                num_envs = per_device * devices
+                batch = num_envs * arguments.num_steps
+                config = TrainConfig.flat(
+                    agent=arguments.agent, family=arguments.family, split=arguments.split,
+                    num_envs=num_envs, num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
+                    total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
+                    log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
+                    num_minibatches=min(PPOConfig.num_minibatches, num_envs), devices=devices)
+                rate, update_seconds = bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats,
+                                             single_device_rate, unroll)
+                if devices == 1:
+                    single_device_rate = rate
+                    for num_seeds in sorted(set(arguments.num_seeds) - {1}):
+                        bench(writer, dataclasses.replace(config, num_seeds=num_seeds).validate(),
+                              arguments.updates_per_chunk, arguments.repeats, None, unroll, update_seconds)
+                    for num_buckets in sorted(set(arguments.num_buckets) - {1}):
+                        bench(writer, dataclasses.replace(config, num_buckets=num_buckets).validate(),
+                              arguments.updates_per_chunk, arguments.repeats, None, unroll, padded_rate=rate)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

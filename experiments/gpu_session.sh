@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
-#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchtrain benchbuckets tables large
+#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets tables large
 #     headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb (default: bench benchplanner
 #     benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
@@ -106,6 +106,10 @@ run_stage() {
       # Table B: the planner agents with four fixed cameras (every view mapped) beside one fixed camera.
       stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family houseexpo \
         --agents occant+fixed occant+four fbe+fixed fbe+four --out experiments/results/tableB_houseexpo ;;
+    benchlayouts)
+      # The planner step in each sweep layout (geodesic.SweepLayout: columns in place or transposed, diagonal
+      # costs precomputed or per line) on the padded houseexpo train bank (issue 15).
+      stage "${BENCH_LIMIT:-150}" python -m benchmarks.planner --batches ${PLANNER_BATCHES:-1024 4096} --layouts all ;;
     benchbuckets)
       # Size-bucketed scene banks against the padded one, same call (issue 15): the full step on the houseexpo
       # train bank, training frames/s, compile time, and the profile of one update (top operations).
@@ -115,7 +119,7 @@ run_stage() {
         --num-buckets 1 3
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
         --top 25 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchtrain, benchbuckets, tables, large, headroom, foundrule," \
+    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, tables, large, headroom, foundrule," \
       "benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }

@@ -19,6 +19,7 @@ All functions work on ONE environment and are jit- and vmap-able.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import math
@@ -44,30 +45,10 @@ def _pad_grid(array: jax.Array, width: int, value) -> jax.Array:
     return jnp.pad(array, [(width, width), (width, width)] + [(0, 0)] * (array.ndim - 2), constant_values=value)
 
 
-def _transpose_grid(array: jax.Array) -> jax.Array:
-    return jnp.swapaxes(array, 0, 1)
-
-
 def _neighbour(padded: jax.Array, row_offset: int, col_offset: int, shape) -> jax.Array:
     """``out[i, j] = original[i + row_offset, j + col_offset]`` from a 1-cell padded array."""
     height, width = shape[:2]
     return padded[1 + row_offset : 1 + row_offset + height, 1 + col_offset : 1 + col_offset + width]
-
-
-def _diagonal_costs(free: jax.Array) -> dict:
-    """Per diagonal direction, the step cost (cells) into each cell: sqrt(2) or +inf.
-
-    Entry ``[i, j]`` of direction ``(a, b)`` is the cost of stepping from ``(i + a, j + b)`` to
-    ``(i, j)``; it is finite only when the two orthogonal cells ``(i + a, j)`` and ``(i, j + b)``
-    are free (no corner cutting). Whether the two end cells are free is handled by the
-    distances themselves (+inf on every non-free cell).
-    """
-    padded = _pad_grid(free, 1, False)
-    costs = {}
-    for row_offset, col_offset in _DIAGONALS:
-        allowed = _neighbour(padded, row_offset, 0, free.shape) & _neighbour(padded, 0, col_offset, free.shape)
-        costs[(row_offset, col_offset)] = jnp.where(allowed, jnp.float32(SQRT2), jnp.float32(INF))
-    return costs
 
 
 def _initial_distance(free: jax.Array, sources: jax.Array) -> jax.Array:
@@ -93,87 +74,140 @@ def _until_converged(relax_round, start: jax.Array) -> jax.Array:
     return value
 
 
-def _sweep(distance, free, cost_low, cost_high, reverse: bool, unroll: int = 1):
-    """One Gauss-Seidel pass over the rows (axis 0) in order: each row takes the already
-    updated previous row's three neighbours (straight: 1, diagonals: ``cost_low`` from column
-    j-1 and ``cost_high`` from column j+1). Vectorised along the row; sequential over rows.
+def _diagonal_costs(free: jax.Array) -> dict:
+    """Per diagonal direction, the step cost (cells) into each cell: sqrt(2) or +inf.
 
-    A fori_loop updating the carried grid in place, not a scan stacking rows: under vmap the
-    scan version copied the whole batch of grids on every row (measured 2-3x slower).
-    ``unroll`` rows per loop iteration, as one block: read the block and the row before it,
-    update its rows one after the other, write it back with one update. On a GPU each loop
-    iteration pays a fixed latency that dwarfs a row's work. (``fori_loop(unroll=k)`` instead
-    made XLA copy the whole grid inside the loop: 5-6x slower on the CPU.) The last block is
-    moved back to end at the last row; the rows it does again come out the same, since their
-    previous row is final.
+    Entry ``[i, j]`` of direction ``(a, b)`` is the cost of stepping from ``(i + a, j + b)`` to
+    ``(i, j)``; it is finite only when the two orthogonal cells ``(i + a, j)`` and ``(i, j + b)``
+    are free (no corner cutting). Whether the two end cells are free is handled by the
+    distances themselves (+inf on every non-free cell).
     """
-    height = distance.shape[0]
-    if height < 2:
-        return distance
-    rows_per_block = min(unroll, height - 1)
-    blocks = -(-(height - 1) // rows_per_block)
-    padding = jnp.full((1,) + distance.shape[2:], INF, distance.dtype)
-    # Positions in a block of rows_per_block + 1 rows: the previous row first, then the rows in sweep order.
-    order = list(range(rows_per_block, -1, -1)) if reverse else list(range(rows_per_block + 1))
+    padded = _pad_grid(free, 1, False)
+    costs = {}
+    for row_offset, col_offset in _DIAGONALS:
+        allowed = _neighbour(padded, row_offset, 0, free.shape) & _neighbour(padded, 0, col_offset, free.shape)
+        costs[(row_offset, col_offset)] = jnp.where(allowed, jnp.float32(SQRT2), jnp.float32(INF))
+    return costs
 
-    def relax_row(previous, current, low, high, free_row):
+
+# The four sweeps of a round, (axis, reverse): down, up, right, left. Per sweep, the (row, col)
+# directions of the two diagonal steps into line position k from the previous line: from its
+# position k - 1 ("low") and k + 1 ("high").
+_SWEEPS = ((0, False), (0, True), (1, False), (1, True))
+_SWEEP_DIAGONALS = {(0, False): ((-1, -1), (-1, 1)), (0, True): ((1, -1), (1, 1)),
+                    (1, False): ((-1, -1), (1, -1)), (1, True): ((-1, 1), (1, 1))}
+
+
+def _line(array: jax.Array, index, axis: int) -> jax.Array:
+    return lax.index_in_dim(array, index, axis, keepdims=False)
+
+
+def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, costs=None):
+    """One Gauss-Seidel pass over the lines of ``axis`` (0: rows, 1: columns) in order: each
+    line takes the already updated previous line's three neighbours (straight: 1 cell; the two
+    diagonals: sqrt(2) cells, allowed only when both orthogonal cells beside the step are free).
+    Vectorised along the line; sequential over lines.
+
+    ``costs``: the (low, high) diagonal step costs of this sweep (``_diagonal_costs``, in the
+    grid's orientation), read from memory; None derives them line by line from ``free``'s
+    window (the previous line's cell and the current line's neighbour), which moves 8 bytes
+    less per cell and pass but computes more (``SweepLayout.precomputed_costs``).
+
+    A fori_loop updating the carried grid in place, not a scan stacking lines: under vmap the
+    scan version copied the whole batch of grids on every line (measured 2-3x slower).
+    ``lines_per_block`` lines per loop iteration, as one block: read the block and the line
+    before it, update its lines one after the other, write it back with one update. On a GPU
+    each loop iteration pays a fixed latency that dwarfs a line's work. (``fori_loop(unroll=k)``
+    instead made XLA copy the whole grid inside the loop: 5-6x slower on the CPU.) The last
+    block is moved back to end at the last line; the lines it does again come out the same,
+    since their previous line is final.
+    """
+    length = distance.shape[axis]
+    if length < 2:
+        return distance
+    lines_per_block = min(lines_per_block, length - 1)
+    blocks = -(-(length - 1) // lines_per_block)
+    line_shape = distance.shape[1 - axis : 2 - axis] + distance.shape[2:]
+    padding = jnp.full((1,) + line_shape[1:], INF, distance.dtype)
+    closed = jnp.zeros((1,) + line_shape[1:], bool)
+    # Positions in a block of lines_per_block + 1 lines: the previous line first, then the lines in sweep order.
+    order = list(range(lines_per_block, -1, -1)) if reverse else list(range(lines_per_block + 1))
+
+    def relax_line(previous, current, current_free, low, high):
         from_low = jnp.concatenate([padding, previous[:-1]]) + low
         from_high = jnp.concatenate([previous[1:], padding]) + high
         best = jnp.minimum(jnp.minimum(current, previous + 1.0), jnp.minimum(from_low, from_high))
-        return jnp.where(free_row, best, INF)
+        return jnp.where(current_free, best, INF)
+
+    def line_costs(previous_free, current_free):
+        low_open = previous_free & jnp.concatenate([closed, current_free[:-1]])
+        high_open = previous_free & jnp.concatenate([current_free[1:], closed])
+        return jnp.where(low_open, jnp.float32(SQRT2), INF), jnp.where(high_open, jnp.float32(SQRT2), INF)
 
     def step(block, grid):
-        first_count = jnp.minimum(1 + block * rows_per_block, height - rows_per_block)
-        first = height - first_count - rows_per_block if reverse else first_count - 1
+        first_count = jnp.minimum(1 + block * lines_per_block, length - lines_per_block)
+        first = length - first_count - lines_per_block if reverse else first_count - 1
 
         def window(array):
-            return lax.dynamic_slice_in_dim(array, first, rows_per_block + 1, 0)
+            return lax.dynamic_slice_in_dim(array, first, lines_per_block + 1, axis)
 
-        values, free_rows, low, high = window(grid), window(free), window(cost_low), window(cost_high)
-        new_rows = {order[0]: values[order[0]]}
-        previous = values[order[0]]
-        for position in order[1:]:
-            previous = relax_row(previous, values[position], low[position], high[position], free_rows[position])
-            new_rows[position] = previous
-        block_values = jnp.stack([new_rows[position] for position in range(rows_per_block + 1)])
-        return lax.dynamic_update_slice_in_dim(grid, block_values, first, 0)
+        values, free_lines = window(grid), window(free)
+        cost_lines = None if costs is None else [window(cost) for cost in costs]
+        new_lines = {order[0]: _line(values, order[0], axis)}
+        previous = new_lines[order[0]]
+        for before, position in zip(order[:-1], order[1:], strict=True):
+            current_free = _line(free_lines, position, axis)
+            if cost_lines is None:
+                low, high = line_costs(_line(free_lines, before, axis), current_free)
+            else:
+                low, high = (_line(cost, position, axis) for cost in cost_lines)
+            previous = relax_line(previous, _line(values, position, axis), current_free, low, high)
+            new_lines[position] = previous
+        block_values = jnp.stack([new_lines[position] for position in range(lines_per_block + 1)], axis=axis)
+        return lax.dynamic_update_slice_in_dim(grid, block_values, first, axis)
 
     return lax.fori_loop(0, blocks, step, distance)
 
 
-def _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed, unroll: int = 1):
+def _sweep_grids(free: jax.Array, layout: SweepLayout) -> dict:
+    """What the sweeps of a round read besides the distances, made once per call: per sweep
+    its free grid and diagonal costs (None: derived line by line), in the orientation it runs
+    in (the column sweeps on a transposed copy with ``layout.transposed_columns``)."""
+    costs = _diagonal_costs(free) if layout.precomputed_costs else None
+    grids = {}
+    for axis, reverse in _SWEEPS:
+        transposed = axis == 1 and layout.transposed_columns
+        orient = (lambda array: jnp.swapaxes(array, 0, 1)) if transposed else (lambda array: array)
+        sweep_costs = None if costs is None else tuple(orient(costs[offset])
+                                                       for offset in _SWEEP_DIAGONALS[(axis, reverse)])
+        grids[(axis, reverse)] = (orient(free), sweep_costs)
+    return grids
+
+
+def _sweep_round(distance, grids: dict, layout: SweepLayout):
     """Down, up, right, left: any path whose steps all advance along one of those directions
-    (the free-space geodesics of every octant) is found by one round."""
-    distance = _sweep(distance, free, diagonal_costs[(-1, -1)], diagonal_costs[(-1, 1)], reverse=False, unroll=unroll)
-    distance = _sweep(distance, free, diagonal_costs[(1, -1)], diagonal_costs[(1, 1)], reverse=True, unroll=unroll)
-    transposed = _transpose_grid(distance)
-    transposed = _sweep(
-        transposed,
-        free_transposed,
-        diagonal_costs_transposed[(-1, -1)],
-        diagonal_costs_transposed[(1, -1)],
-        reverse=False,
-        unroll=unroll,
-    )
-    transposed = _sweep(
-        transposed,
-        free_transposed,
-        diagonal_costs_transposed[(-1, 1)],
-        diagonal_costs_transposed[(1, 1)],
-        reverse=True,
-        unroll=unroll,
-    )
-    return _transpose_grid(transposed)
+    (the free-space geodesics of every octant) is found by one round. ``grids``: ``_sweep_grids``."""
+    for axis, reverse in _SWEEPS:
+        free, costs = grids[(axis, reverse)]
+        if axis == 1 and layout.transposed_columns:
+            distance = jnp.swapaxes(distance, 0, 1)
+            distance = _sweep(distance, free, 0, reverse, layout.rows_per_iteration, costs)
+            distance = jnp.swapaxes(distance, 0, 1)
+        else:
+            distance = _sweep(distance, free, axis, reverse, layout.rows_per_iteration, costs)
+    return distance
 
 
 def _distance_cells_sweep(free: jax.Array, sources: jax.Array) -> jax.Array:
-    """Directional sweeps (fast sweeping) until a whole round changes nothing."""
-    diagonal_costs = _diagonal_costs(free)
-    diagonal_costs_transposed = {offset: _transpose_grid(cost) for offset, cost in diagonal_costs.items()}
-    free_transposed = _transpose_grid(free)
-    return _until_converged(
-        lambda distance: _sweep_round(distance, free, free_transposed, diagonal_costs, diagonal_costs_transposed),
-        _initial_distance(free, sources))
+    """Directional sweeps (fast sweeping) until a whole round changes nothing.
+
+    The converged field runs its rounds on transposed copies with precomputed costs, one line
+    per loop iteration, whatever the backend's ``relax_cells`` layout: the copies are made once
+    for all its rounds (CPU, 16 random 392 x 464 grids: 647 ms against 930 ms in place and 1.83 s
+    with per-line costs)."""
+    layout = dataclasses.replace(sweep_layout(), rows_per_iteration=1, transposed_columns=True, precomputed_costs=True)
+    grids = _sweep_grids(free, layout)
+    return _until_converged(lambda distance: _sweep_round(distance, grids, layout), _initial_distance(free, sources))
 
 
 def _batch_minor(kernel):
@@ -182,7 +216,7 @@ def _batch_minor(kernel):
 
     With the batch minor, every neighbour shift moves whole contiguous batch vectors and
     the sweeps' row slices are contiguous; XLA's default vmap layout puts the batch first.
-    The kernels are written for any trailing axes (_pad_grid, _transpose_grid).
+    The kernels are written for any trailing axes (_pad_grid, _sweep).
     """
 
     @jax.custom_batching.custom_vmap
@@ -213,10 +247,28 @@ class SweepLayout:
 
     batch_minor: bool  # under vmap, run on [H, W, batch] arrays (_batch_minor) instead of vmap's batch-major ones
     rows_per_iteration: int  # rows of a ``relax_cells`` sweep updated per loop iteration, as one block
+    transposed_columns: bool  # sweep the columns as the rows of a transposed copy (else along axis 1 in place)
+    precomputed_costs: bool  # read the diagonal step costs from grids made once per call (else derive them per line)
 
     def label(self) -> str:
         """How benchmark rows name it."""
-        return f"sweep unroll={self.rows_per_iteration}"
+        return (f"sweep unroll={self.rows_per_iteration}" + (" transposed" if self.transposed_columns else "")
+                + (" costs" if self.precomputed_costs else ""))
+
+
+_LAYOUT_OVERRIDES: list = []
+
+
+@contextlib.contextmanager
+def layout_override(layout: SweepLayout):
+    """Trace the sweeps in ``layout`` instead of the backend's (the benchmarks compare layouts
+    with it). It acts on functions traced inside the ``with``: a function jitted and traced
+    before keeps its layout."""
+    _LAYOUT_OVERRIDES.append(layout)
+    try:
+        yield
+    finally:
+        _LAYOUT_OVERRIDES.pop()
 
 
 def sweep_layout() -> SweepLayout:
@@ -233,9 +285,11 @@ def sweep_layout() -> SweepLayout:
     needs one round per cell of the longest path (0.279 against 0.053 ms per converged field;
     it won only on 128 x 128 grids at 256 envs).
     """
+    if _LAYOUT_OVERRIDES:
+        return _LAYOUT_OVERRIDES[-1]
     if jax.default_backend() == "cpu":
-        return SweepLayout(batch_minor=True, rows_per_iteration=1)
-    return SweepLayout(batch_minor=False, rows_per_iteration=8)
+        return SweepLayout(batch_minor=True, rows_per_iteration=1, transposed_columns=False, precomputed_costs=True)
+    return SweepLayout(batch_minor=False, rows_per_iteration=8, transposed_columns=True, precomputed_costs=True)
 
 
 _DISTANCE_CELLS_BATCH_MINOR = _batch_minor(_distance_cells_sweep)
@@ -282,17 +336,9 @@ def initial_cells(free, sources) -> jax.Array:
     return _initial_distance(free, sources)
 
 
-def _relax_rounds(distance, free, rounds: int, rows_per_iteration: int):
-    diagonal_costs = _diagonal_costs(free)
-    diagonal_costs_transposed = {offset: _transpose_grid(cost) for offset, cost in diagonal_costs.items()}
-    free_transposed = _transpose_grid(free)
-    return lax.fori_loop(
-        0,
-        rounds,
-        lambda _, value: _sweep_round(value, free, free_transposed, diagonal_costs, diagonal_costs_transposed,
-                                      rows_per_iteration),
-        distance,
-    )
+def _relax_rounds(distance, free, rounds: int, layout: SweepLayout):
+    grids = _sweep_grids(free, layout)
+    return lax.fori_loop(0, rounds, lambda _, value: _sweep_round(value, grids, layout), distance)
 
 
 def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
@@ -311,7 +357,7 @@ def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
     free = jnp.asarray(free, dtype=bool)
     _check_free_and_sources(free, distance_cells, "distance_cells")
     layout = sweep_layout()
-    kernel = functools.partial(_relax_rounds, rounds=rounds, rows_per_iteration=layout.rows_per_iteration)
+    kernel = functools.partial(_relax_rounds, rounds=rounds, layout=layout)
     kernel = _batch_minor(kernel) if layout.batch_minor else kernel
     return kernel(jnp.where(free, distance_cells, INF), free)
 

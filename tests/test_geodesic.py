@@ -81,13 +81,18 @@ grid_cases = st.tuples(
 
 
 # The sweep layouts of the backends (geodesic.sweep_layout), and row blocks that do not
-# divide the grid (5) or exceed it (64): every layout must give the same values.
+# divide the grid (5) or exceed it (64), each way of sweeping the columns (in place or on a
+# transposed copy) and of getting the diagonal costs (precomputed or per line): every layout
+# must give the same values.
 LAYOUTS = {
-    "cpu": SweepLayout(batch_minor=True, rows_per_iteration=1),
-    "gpu": SweepLayout(batch_minor=False, rows_per_iteration=8),
-    "blocks of 2": SweepLayout(batch_minor=True, rows_per_iteration=2),
-    "blocks of 5": SweepLayout(batch_minor=False, rows_per_iteration=5),
-    "blocks of 64": SweepLayout(batch_minor=True, rows_per_iteration=64),
+    "cpu": SweepLayout(batch_minor=True, rows_per_iteration=1, transposed_columns=False, precomputed_costs=True),
+    "gpu": SweepLayout(batch_minor=False, rows_per_iteration=8, transposed_columns=True, precomputed_costs=True),
+    "blocks of 2": SweepLayout(batch_minor=True, rows_per_iteration=2, transposed_columns=True,
+                               precomputed_costs=False),
+    "blocks of 5": SweepLayout(batch_minor=False, rows_per_iteration=5, transposed_columns=False,
+                               precomputed_costs=False),
+    "blocks of 64": SweepLayout(batch_minor=True, rows_per_iteration=64, transposed_columns=False,
+                                precomputed_costs=True),
 }
 BACKEND_LAYOUTS = ("cpu", "gpu")
 # The bounded kernel computes in int16 fixed point up to R = 190 and in float32 beyond.
