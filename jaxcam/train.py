@@ -91,7 +91,8 @@ class TrainConfig:
     """Training episodes sampled on the split from --seed (an episode bank; resets draw from it)."""
     num_buckets: int = 1
     """Scene buckets of similar size, each stepped on a grid its size (jaxcam.buckets; 1: one padded bank). The
-    envs are dealt in proportion to the buckets' episodes; episodes and auto-reset stay as on the padded bank."""
+    envs are dealt in proportion to the buckets' episodes; episodes and auto-reset stay as on the padded bank. The
+    periodic and final evaluations sweep their sets in as many buckets (the same per-episode results)."""
     seed: int = 0
     """Seed of the network, the training episodes and the rollouts."""
     num_seeds: int = 1
@@ -910,7 +911,8 @@ def _periodic_evaluator(config: TrainConfig, setup: Setup):
     episode_set = episodes.subset(episode_set, min(config.eval_episodes, episode_set.num_episodes))
     evaluator = evaluate.Evaluator(agent, "houseexpo", "val", episode_set, batch_size=config.eval_batch_size,
                                    agent_config=config.agents, camera=policy_of(setup.network),
-                                   progress=False, mesh=setup.mesh, network_config=config.end_to_end)
+                                   progress=False, mesh=setup.mesh, network_config=config.end_to_end,
+                                   num_buckets=config.num_buckets)
     return lambda params: evaluator((0,), camera_params=params)
 
 
@@ -981,13 +983,14 @@ def _final_evaluator(config: TrainConfig, agent, camera, mesh, family: str, epis
     """The compiled evaluation of one family's test set, built once per process: the seeds of a
     several-seed run are scored one after another by the same program (the weights are traced)."""
     key = (agent.name, family, episode_set.fingerprint(), config.eval_batch_size, config.network, config.end_to_end,
-           config.progress, None if mesh is None else mesh.devices.size)
+           config.progress, None if mesh is None else mesh.devices.size, config.num_buckets)
     if key not in _FINAL_EVALUATORS:
         _FINAL_EVALUATORS[key] = evaluate.Evaluator(agent, family, "test", episode_set,
                                                     batch_size=config.eval_batch_size,
                                                     agent_config=config.agents, camera=camera,
                                                     progress=config.progress, mesh=mesh,
-                                                    network_config=config.end_to_end)
+                                                    network_config=config.end_to_end,
+                                                    num_buckets=config.num_buckets)
     return _FINAL_EVALUATORS[key]
 
 

@@ -17,6 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxcam import buckets, registry
+from jaxcam import train as train_module
 from jaxcam.agents import Agent
 from jaxcam.config import AgentConfig, CoreConfig, EpisodeConfig, MapConfig, WorldConfig
 from jaxcam.env import EnvConfig
@@ -135,3 +136,11 @@ def test_a_short_training_run_on_the_bucketed_bank_has_finite_metrics(tmp_path):
     for row in map(json.loads, rows):
         numbers = [value for value in row.values() if isinstance(value, float)]
         assert numbers and all(math.isfinite(value) for value in numbers), row
+
+
+def test_the_evaluations_of_a_training_run_sweep_in_its_buckets(episode_set):
+    config = TrainConfig.flat(family="houseexpo", split="test", num_scenes=NUM_SCENES, num_buckets=2, num_envs=4,
+                              hidden_size=16, map_channels=(8, 8, 8), map_features=32, progress=False).validate()
+    evaluator = train_module._final_evaluator(config, config.parsed_agent, train_module.policy_template(config),
+                                              None, "houseexpo", episode_set)
+    assert [p.scenes.shape for p in evaluator.bucket_params] == [(88, 88), (176, 88)]
