@@ -79,6 +79,8 @@ def main(argv=None):
     parser.add_argument("--num-episodes", type=int, default=16, help="episodes in the bank (the cost ignores it)")
     parser.add_argument("--layouts", nargs="+", default=["backend"], choices=["backend", *LAYOUT_VARIANTS, "all"],
                         help="sweep layouts to time (default: the backend's; all: the four LAYOUT_VARIANTS)")
+    parser.add_argument("--rows-per-iteration", type=int, nargs="+", default=None,
+                        help="lines per sweep loop iteration to time with each layout (default: the backend's)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("planner", COLUMNS)
     writer.header()
@@ -89,13 +91,14 @@ def main(argv=None):
     agent_config.validate()
     with keeping_rows(writer):
         names = list(LAYOUT_VARIANTS) if "all" in arguments.layouts else arguments.layouts
+        rows_choices = arguments.rows_per_iteration or [geodesic.sweep_layout().rows_per_iteration]
         for num_envs in arguments.batches:
             for name in names:
-                layout = geodesic.sweep_layout()
-                if name != "backend":
-                    layout = dataclasses.replace(layout, **LAYOUT_VARIANTS[name])
-                with geodesic.layout_override(layout):
-                    bench(writer, arguments.navigation, env, params, num_envs, agent_config, grid)
+                for rows in rows_choices:
+                    layout = dataclasses.replace(geodesic.sweep_layout(), rows_per_iteration=rows,
+                                                 **LAYOUT_VARIANTS.get(name, {}))
+                    with geodesic.layout_override(layout):
+                        bench(writer, arguments.navigation, env, params, num_envs, agent_config, grid)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
-#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets tables large
-#     headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb (default: bench benchplanner
+#     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
+#     benchbuckettrain tables large headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb (default: bench benchplanner
 #     benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
@@ -109,17 +109,20 @@ run_stage() {
     benchlayouts)
       # The planner step in each sweep layout (geodesic.SweepLayout: columns in place or transposed, diagonal
       # costs precomputed or per line) on the padded houseexpo train bank (issue 15).
-      stage "${BENCH_LIMIT:-150}" python -m benchmarks.planner --batches ${PLANNER_BATCHES:-1024 4096} --layouts all ;;
+      stage "${BENCH_LIMIT:-150}" python -m benchmarks.planner --batches ${PLANNER_BATCHES:-1024 4096} --layouts all \
+        --rows-per-iteration 8 16 ;;
     benchbuckets)
       # Size-bucketed scene banks against the padded one, same call (issue 15): the full step on the houseexpo
-      # train bank, training frames/s, compile time, and the profile of one update (top operations).
-      stage "${BENCH_LIMIT:-200}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
-        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 1 3
+      # train bank (the bucketed rows first: a padded 16,384-env bank may not fit).
+      stage "${BENCH_LIMIT:-280}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
+        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 3 1 ;;
+    benchbuckettrain)
+      # Training frames/s and compile time, bucketed against padded, and the profile of one update (top operations).
       stage "${BENCH_LIMIT:-300}" python -m benchmarks.train --batches 128 1024 4096 --num-train-episodes 64 \
         --num-buckets 1 3
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
         --top 25 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, tables, large, headroom, foundrule," \
+    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, benchbuckettrain, tables, large, headroom, foundrule," \
       "benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }
