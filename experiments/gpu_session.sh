@@ -2,8 +2,8 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
-#     benchbuckettrain tables large headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb (default: bench benchplanner
-#     benchtrain tables train)
+#     benchbuckettrain tables large headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb
+#     (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
 # come back from $OUT). The tables resume: agents already in experiments/results/table3_*.json are kept.
