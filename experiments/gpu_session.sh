@@ -2,7 +2,7 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
-#     benchbuckettrain tables large headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb
+#     benchbuckettrain bucketcurve tables large headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb
 #     (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
@@ -71,6 +71,13 @@ run_stage() {
         in_background train_run "$name"
       done
       wait ;;
+    bucketcurve)
+      # Equal-frames training curves on the padded and the 3-bucket bank (issue 15; experiments.bucket_curve), the
+      # two runs side by side (each its share of the memory).
+      for name in bucket-curve-padded bucket-curve-3buckets; do
+        XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 train_run "$name" &
+      done
+      wait ;;
     headroom)
       # Per-episode rule-camera rows for experiments.headroom (one seed: the planners are deterministic).
       stage "${HEADROOM_LIMIT:-150}" python -m experiments.planner_table --family houseexpo --seeds 0 \
@@ -122,7 +129,7 @@ run_stage() {
         --num-buckets 1 3
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
         --top 25 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, benchbuckettrain, tables, large, headroom, foundrule," \
+    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, benchbuckettrain, bucketcurve, tables, large, headroom, foundrule," \
       "benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }

@@ -96,3 +96,44 @@ def test_robustness_settings_and_a_missing_checkpoint(tmp_path, capsys):
     assert robustness.main(["--settings", "grid", "--checkpoint", str(tmp_path / "missing"), "--out",
                             str(tmp_path / "rows")]) == 2
     assert "no training run" in capsys.readouterr().err
+
+
+def _write_seeds(run, curves):
+    for seed, values in enumerate(curves):
+        folder = run / f"seed-{seed}"
+        folder.mkdir(parents=True)
+        rows = [{"frames": 1000 * (index + 1), "mean_reward": value, "episode_return": value, "spl": value,
+                 "success": value} for index, value in enumerate(values)]
+        (folder / "metrics.jsonl").write_text("\n".join(json.dumps(row) for row in rows) + "\n")
+
+
+def test_bucket_curve_tells_seed_noise_from_a_shift(tmp_path):
+    from experiments import bucket_curve
+
+    rng = np.random.default_rng(0)
+    padded = rng.normal(0.0, 1.0, (3, 40))
+    _write_seeds(tmp_path / "same" / bucket_curve.RUNS[0], padded)
+    _write_seeds(tmp_path / "same" / bucket_curve.RUNS[1], rng.normal(0.0, 1.0, (3, 40)))
+    _write_seeds(tmp_path / "shifted" / bucket_curve.RUNS[0], padded)
+    _write_seeds(tmp_path / "shifted" / bucket_curve.RUNS[1], rng.normal(5.0, 1.0, (3, 40)))
+    same = bucket_curve.compare(*(bucket_curve.read_seeds(tmp_path / "same" / name) for name in bucket_curve.RUNS))
+    shifted = bucket_curve.compare(*(bucket_curve.read_seeds(tmp_path / "shifted" / name)
+                                     for name in bucket_curve.RUNS))
+    assert len(same["spl"]["points"]) == 40 and same["spl"]["seeds"] == [3, 3]
+    assert same["spl"]["within_noise_share"] > 0.8
+    assert shifted["spl"]["within_noise_share"] < 0.2
+    assert bucket_curve.main(["--runs", str(tmp_path / "same"), "--out", str(tmp_path / "curve")]) == 0
+    assert "within seed noise" in (tmp_path / "curve.md").read_text()
+    assert bucket_curve.main(["--runs", str(tmp_path / "missing"), "--out", str(tmp_path / "curve")]) == 2
+
+
+def test_the_training_runs_files_parse():
+    import shlex
+
+    from jaxcam.train import parse_arguments
+
+    for runs_file in ("experiments/expo_runs.txt", "experiments/end_to_end_runs.txt"):
+        for line in open(runs_file):
+            if line.strip() and not line.startswith("#"):
+                name, *options = shlex.split(line)
+                parse_arguments(["--out", f"runs/{name}", *options]).validate()
