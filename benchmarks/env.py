@@ -92,7 +92,9 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     bytes_per_env = None if step_bytes is None else step_bytes / num_envs
     cells = sum(count * p.scenes.shape[0] * p.scenes.shape[1] for count, p in zip(env.num_envs, bucket_params,
                                                                                   strict=True)) / num_envs
-    writer.add(benchmark="env_step", variant="occant+heuristic", num_envs=num_envs, grid=grid, num_buckets=num_buckets,
+    stride = wrapped.agent_config.planning_stride
+    variant = "occant+heuristic" + (f", planning stride {stride}" if stride > 1 else "")
+    writer.add(benchmark="env_step", variant=variant, num_envs=num_envs, grid=grid, num_buckets=num_buckets,
                cells_per_env=cells, steps_per_second=rate, us_per_env_step=1e6 / rate,
                compile_seconds=compile_seconds, device_memory_mb=None if memory is None else memory / 2**20,
                speedup_vs_numpy=None if numpy_rate is None else rate / numpy_rate, bytes_per_env_step=bytes_per_env,
@@ -124,6 +126,8 @@ def main(argv=None):
     parser.add_argument("--num-buckets", type=int, nargs="+", default=[1],
                         help="scene buckets to time, each in the same run (1: the padded bank; e.g. 1 3)")
     parser.add_argument("--steps", type=int, default=32)
+    parser.add_argument("--planning-strides", type=int, nargs="+", default=[1], choices=[1, 2],
+                        help="AgentConfig.planning_stride values to time (default 1: plan on the map's cells)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the NumPy baseline")
     parser.add_argument("--baseline-envs", type=int, default=16, help="envs for the NumPy baseline (default 16)")
     parser.add_argument("--baseline-steps", type=int, default=10)
@@ -133,6 +137,8 @@ def main(argv=None):
     writer = ResultWriter("env", COLUMNS)
     writer.header()
     wrapped, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes)
+    agents = {stride: PlannerCameraEnv(wrapped.env, "occant", AgentConfig(planning_stride=stride))
+              for stride in arguments.planning_strides}
     grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
     with keeping_rows(writer):
         numpy_rate = None
@@ -141,8 +147,9 @@ def main(argv=None):
             numpy_rate = bench_numpy(writer, params, arguments.baseline_envs, arguments.baseline_steps, grid)
         for num_envs in arguments.batches:
             for num_buckets in arguments.num_buckets:
-                bench_jax(writer, wrapped, params, num_envs, arguments.steps, grid, num_buckets, numpy_rate,
-                          arguments.bandwidth)
+                for agent in agents.values():
+                    bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets, numpy_rate,
+                              arguments.bandwidth)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -63,6 +63,8 @@ def bench(writer, navigation: str, env, params, num_envs: int, agent_config: Age
     rate = num_envs / seconds
     memory = device_memory_bytes()
     variant = f"{navigation} {geodesic.sweep_layout().label()}"
+    if agent_config.planning_stride > 1:
+        variant += f", planning stride {agent_config.planning_stride}"
     writer.add(benchmark="plan_step", variant=variant, num_envs=num_envs, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, ms_per_call=1e3 * seconds, compile_seconds=compile_seconds,
                bytes_per_env_step=None if bytes_per_call is None else bytes_per_call / num_envs,
@@ -79,6 +81,8 @@ def main(argv=None):
     parser.add_argument("--num-episodes", type=int, default=16, help="episodes in the bank (the cost ignores it)")
     parser.add_argument("--layouts", nargs="+", default=["backend"], choices=["backend", *LAYOUT_VARIANTS, "all"],
                         help="sweep layouts to time (default: the backend's; all: the four LAYOUT_VARIANTS)")
+    parser.add_argument("--planning-strides", type=int, nargs="+", default=[1], choices=[1, 2],
+                        help="AgentConfig.planning_stride values to time (default 1: plan on the map's cells)")
     parser.add_argument("--rows-per-iteration", type=int, nargs="+", default=None,
                         help="lines per sweep loop iteration to time with each layout (default: the backend's)")
     arguments = parser.parse_args(argv)
@@ -87,8 +91,6 @@ def main(argv=None):
     env, params = make(family=arguments.family, split=arguments.split, num_episodes=arguments.num_episodes,
                        mapper=MAPPER_OF[arguments.navigation], reward="camera")
     grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
-    agent_config = AgentConfig()
-    agent_config.validate()
     with keeping_rows(writer):
         names = list(LAYOUT_VARIANTS) if "all" in arguments.layouts else arguments.layouts
         rows_choices = arguments.rows_per_iteration or [geodesic.sweep_layout().rows_per_iteration]
@@ -97,8 +99,10 @@ def main(argv=None):
                 for rows in rows_choices:
                     layout = dataclasses.replace(geodesic.sweep_layout(), rows_per_iteration=rows,
                                                  **LAYOUT_VARIANTS.get(name, {}))
-                    with geodesic.layout_override(layout):
-                        bench(writer, arguments.navigation, env, params, num_envs, agent_config, grid)
+                    for stride in arguments.planning_strides:
+                        with geodesic.layout_override(layout):
+                            bench(writer, arguments.navigation, env, params, num_envs,
+                                  AgentConfig(planning_stride=stride), grid)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -117,12 +117,13 @@ run_stage() {
       # The planner step in each sweep layout (geodesic.SweepLayout: columns in place or transposed, diagonal
       # costs precomputed or per line) on the padded houseexpo train bank (issue 15).
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.planner --batches ${PLANNER_BATCHES:-1024 4096} --layouts all \
-        --rows-per-iteration 8 16 ;;
+        --rows-per-iteration 8 16 --planning-strides 1 2 ;;
     benchbuckets)
       # Size-bucketed scene banks against the padded one, same call (issue 15): the full step on the houseexpo
-      # train bank (the bucketed rows first: a padded 16,384-env bank may not fit).
-      stage "${BENCH_LIMIT:-280}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
-        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 3 1 ;;
+      # train bank (the bucketed rows first: a padded 16,384-env bank may not fit), planning on the map's cells
+      # and on the 2x coarser planning grid (AgentConfig.planning_stride).
+      stage "${BENCH_LIMIT:-330}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
+        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 3 1 --planning-strides 1 2 ;;
     benchbuckettrain)
       # Training frames/s and compile time, bucketed against padded, and the profile of one update (top operations).
       stage "${BENCH_LIMIT:-300}" python -m benchmarks.train --batches 128 1024 4096 --num-train-episodes 64 \

@@ -239,6 +239,10 @@ class AgentConfig:
     min_depth, so without it a trail of frontiers follows the agent (ours)."""
     relaxations_per_step: int = 1
     """Wavefront rounds run each step on the field being built (ours)."""
+    planning_stride: int = 1
+    """Cells of the built map per planning cell along each axis: 2 runs the wavefront on a grid 2x coarser (4x
+    fewer cells, half the sequential sweep), a planning cell navigable when any of its cells is; the agent then
+    follows the field refined onto the map's cells around it. 1 plans on the map itself (ours; issue 15)."""
     swing_limit_degrees: float = 90.0
     """The `swing` camera sweeps within +- this of the body (paper)."""
     heuristic_tolerance_degrees: float = 15.0
@@ -254,6 +258,9 @@ class AgentConfig:
         _require(self.visited_radius >= 0, f"visited_radius must be >= 0 metres, got {self.visited_radius}")
         _require(self.replan_interval >= 1, f"replan_interval must be >= 1, got {self.replan_interval}")
         _require(self.relaxations_per_step >= 1, f"relaxations_per_step must be >= 1, got {self.relaxations_per_step}")
+        # A planning cell is navigable when any of its cells is: past 2, walls as thin as an inflated
+        # one (3 cells) could vanish from the planning grid.
+        _require(self.planning_stride in (1, 2), f"planning_stride must be 1 or 2 cells, got {self.planning_stride}")
         _require(0 < self.swing_limit_degrees <= 180, "swing_limit_degrees must be in (0, 180]")
         _require(0 <= self.heuristic_tolerance_degrees < 180, "heuristic_tolerance_degrees must be in [0, 180)")
 

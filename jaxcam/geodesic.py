@@ -362,6 +362,22 @@ def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
     return kernel(jnp.where(free, distance_cells, INF), free)
 
 
+def relax_window(distance, free, rounds: int) -> jax.Array:
+    """``rounds`` (static) synchronous relaxations of a small grid's distances (cells), float32:
+    each cell takes the least of itself and its 8 neighbours plus the step (no corner cutting);
+    cells not in ``free`` are +inf. For windows of a few hundred cells, where the sweeps' loop
+    would cost more than the work (the planner's local field at a planning stride)."""
+    distance = jnp.where(free, jnp.asarray(distance, jnp.float32), INF)
+    allowed = _diagonal_allowed(free)
+    return lax.fori_loop(0, rounds, lambda _, value: _relax_masked(value, free, allowed, jnp.float32(1.0),
+                                                                   jnp.float32(SQRT2), jnp.float32(INF)), distance)
+
+
+def centred_window(grid: jax.Array, centre_cell: jax.Array, half_size: int, fill) -> jax.Array:
+    """``grid[centre - half_size : centre + half_size + 1]`` in both axes, ``fill`` off the grid."""
+    return _centred_window(grid, centre_cell, half_size, fill)
+
+
 def _centred_window(grid: jax.Array, source_cell: jax.Array, half_size: int, fill):
     """``grid[source - half_size : source + half_size + 1]`` in both axes, ``fill`` off the grid.
 

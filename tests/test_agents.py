@@ -7,6 +7,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from jaxcam import episodes, evaluate
 from jaxcam.agents import Agent, CameraInput, PlannerCameraEnv, camera_action, initial_camera_state
@@ -39,21 +41,21 @@ def house():
     return bank, config, episode_set, fields
 
 
-def _planner_env(house, navigation, mapper, found_rule="oracle"):
+def _planner_env(house, navigation, mapper, found_rule="oracle", agent_config=None):
     bank, config, episode_set, fields = house
     core = EnvConfig().core
     core = core.replace(map=core.map.__class__(mapper=mapper))
     config = dataclasses.replace(config, found_rule=found_rule)
     env = MultiON(EnvConfig(core=core, episode=config, auto_reset=False, reward="camera"))
     params = EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields))
-    return PlannerCameraEnv(env, navigation, AgentConfig()), params
+    return PlannerCameraEnv(env, navigation, agent_config or AgentConfig()), params
 
 
-def _sweep(house, agent_name, seed=0, steps=300, found_rule="oracle"):
+def _sweep(house, agent_name, seed=0, steps=300, found_rule="oracle", agent_config=None):
     agent = Agent.parse(agent_name)
     from jaxcam.agents import MAPPER_OF
 
-    wrapped, params = _planner_env(house, agent.navigation, MAPPER_OF[agent.navigation], found_rule)
+    wrapped, params = _planner_env(house, agent.navigation, MAPPER_OF[agent.navigation], found_rule, agent_config)
     camera = evaluate.rule_camera(agent.camera, wrapped.agent_config, 30.0)
     sweep = evaluate.make_sweep(wrapped, camera, steps)
     count = house[2].num_episodes
@@ -85,6 +87,77 @@ def test_planners_find_goals_and_metrics_obey_their_bounds(house):
         assert np.all(record["ppl"] <= record["progress"] + 1e-6)
         area = curves["explored_area"]
         assert np.all(np.diff(area, axis=1) >= -1e-4), "explored area never shrinks within an episode"
+
+
+def test_planners_on_a_coarser_planning_grid_find_goals(house):
+    coarse = AgentConfig(planning_stride=2)
+    for name in ("occant+fixed", "fbe+fixed"):
+        record, _ = _sweep(house, name, agent_config=coarse)
+        assert record["progress"].mean() >= 0.5, name
+        assert np.all(record["spl"] <= record["success"] + 1e-6)
+
+
+def test_a_refined_coarse_field_is_the_fine_field_within_a_planning_cell():
+    """Around a wall as thick as an inflated one (3 cells), the coarse field refined onto the
+    map's cells stays within about one planning cell of the exact fine field."""
+    from jaxcam import geodesic
+    from jaxcam.agents.planners import coarsen, refine
+
+    free = np.ones((37, 45), bool)
+    free[10:30, 20:23] = False
+    sources = np.zeros_like(free)
+    sources[5, 7] = True
+    for stride in (2,):
+        fine = np.asarray(geodesic.distance_field(free, sources, 1.0))
+        coarse = geodesic.distance_field(coarsen(jnp.asarray(free), stride), coarsen(jnp.asarray(sources), stride),
+                                         1.0)
+        refined = np.where(free, np.asarray(refine(coarse, stride))[: free.shape[0], : free.shape[1]], np.inf)
+        finite = np.isfinite(fine)
+        np.testing.assert_array_equal(np.isfinite(refined), finite)
+        assert np.abs(refined[finite] - fine[finite]).max() <= 1.5 * stride
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), stride=st.sampled_from([2]))
+def test_the_local_field_always_has_a_lower_neighbour_off_its_border_and_sources(seed, stride):
+    """Every finite cell of the follower's window that is neither on the border nor a source has
+    a neighbour it may step to (no corner cutting) of strictly lower value: the follower never
+    stops on a plateau (the refined field alone left one at a door's edge)."""
+    from jaxcam.agents.planners import LOCAL_RADIUS, coarsen, local_path_field
+
+    rng = np.random.default_rng(seed)
+    free = rng.random((40, 40)) > 0.25
+    sources = np.zeros_like(free)
+    sources[rng.integers(0, 40), rng.integers(0, 40)] = True
+    coarse_free = coarsen(jnp.asarray(free), stride)
+    coarse = geodesic_field(coarse_free, coarsen(jnp.asarray(sources & free), stride))
+    agent_cell = jnp.asarray(rng.integers(0, 40, 2), jnp.int32)
+    window = np.asarray(local_path_field(coarse, jnp.asarray(free), jnp.asarray(sources & free), agent_cell, stride))
+    size = 2 * LOCAL_RADIUS + 1
+    rows, cols = np.arange(size)[:, None] + np.asarray(agent_cell)[0] - LOCAL_RADIUS, \
+        np.arange(size)[None, :] + np.asarray(agent_cell)[1] - LOCAL_RADIUS
+    inside = (rows >= 0) & (rows < 40) & (cols >= 0) & (cols < 40)
+    window_free = np.where(inside, free[np.clip(rows, 0, 39), np.clip(cols, 0, 39)], False)
+    window_sources = np.where(inside, sources[np.clip(rows, 0, 39), np.clip(cols, 0, 39)], False)
+    padded = np.pad(window, 1, constant_values=np.inf)
+    padded_free = np.pad(window_free, 1, constant_values=False)
+    for row in range(1, size - 1):
+        for col in range(1, size - 1):
+            value = window[row, col]
+            if not np.isfinite(value) or window_sources[row, col]:
+                continue
+            lower = False
+            for a, b in ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)):
+                if a and b and not (padded_free[1 + row + a, 1 + col] and padded_free[1 + row, 1 + col + b]):
+                    continue
+                lower |= padded[1 + row + a, 1 + col + b] < value
+            assert lower, (row, col, value)
+
+
+def geodesic_field(free, sources):
+    from jaxcam import geodesic
+
+    return geodesic.distance_field(free, sources, 1.0)
 
 
 def test_evaluation_with_one_seed_is_bit_identical_on_rerun(house):

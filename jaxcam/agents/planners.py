@@ -25,6 +25,7 @@ import math
 import jax
 import jax.numpy as jnp
 from flax import struct
+from jax import lax
 
 from jaxcam import geodesic
 from jaxcam.config import AgentConfig
@@ -48,8 +49,16 @@ class PlannerState:
     visited: jax.Array  # bool[H, W]: cells within visited_radius of a past position
 
 
-def initial_planner_state(shape) -> PlannerState:
-    infinity = jnp.full(shape, jnp.inf, jnp.float32)
+def planning_shape(shape, stride: int) -> tuple[int, int]:
+    """The planning grid of a map of ``shape`` at ``stride`` cells per planning cell (the last
+    planning cells may reach past the map)."""
+    return -(-shape[0] // stride), -(-shape[1] // stride)
+
+
+def initial_planner_state(shape, stride: int = 1) -> PlannerState:
+    """The state at an episode's start for a map of ``shape``; the fields are on the planning grid
+    (``AgentConfig.planning_stride``)."""
+    infinity = jnp.full(planning_shape(shape, stride), jnp.inf, jnp.float32)
     return PlannerState(following=infinity, building=infinity, age=jnp.zeros((), jnp.int32),
                         target_is_goal=jnp.zeros((), bool), following_is_goal=jnp.zeros((), bool),
                         bumped=jnp.zeros(shape, bool),
@@ -77,6 +86,62 @@ def near_position(shape, position, radius: float, cell_size: float):
     rows = (jnp.arange(shape[0], dtype=jnp.float32)[:, None] + 0.5) * cell_size - position[1]
     cols = (jnp.arange(shape[1], dtype=jnp.float32)[None, :] + 0.5) * cell_size - position[0]
     return rows * rows + cols * cols <= radius * radius
+
+
+def coarsen(mask, stride: int):
+    """bool[planning grid]: planning cells holding any True cell of ``mask`` (bool[H, W])."""
+    if stride == 1:
+        return mask
+    height, width = planning_shape(mask.shape, stride)
+    padded = jnp.pad(mask, ((0, height * stride - mask.shape[0]), (0, width * stride - mask.shape[1])))
+    return padded.reshape(height, stride, width, stride).any(axis=(1, 3))
+
+
+# Cells around the agent where the path follower reads the field at a planning stride: it looks
+# PlannerConfig.lookahead_cells (4) ahead and FORWARD sweeps 0.25 m (about 3 cells).
+LOCAL_RADIUS = 8
+
+
+def refine(field, stride: int):
+    """float32[rows * stride, cols * stride] map cells: a planning-grid field (planning cells)
+    on the map's cells. Each cell takes the least, over the 3 x 3 planning cells around its own,
+    of that cell's distance (in map cells) plus the straight line from the cell's centre to that
+    planning cell's centre (copying each planning cell's value onto its cells would leave
+    plateaus the path follower cannot descend)."""
+    rows, cols = field.shape
+    padded = jnp.pad(field, 1, constant_values=jnp.inf) * stride
+    # Offsets (map cells) of each cell's centre from the centre of its planning cell.
+    within = jnp.arange(stride, dtype=jnp.float32) + 0.5 - 0.5 * stride
+    best = jnp.full((rows, stride, cols, stride), jnp.inf, jnp.float32)
+    for row_step in (-1, 0, 1):
+        for col_step in (-1, 0, 1):
+            neighbour = padded[1 + row_step : 1 + row_step + rows, 1 + col_step : 1 + col_step + cols]
+            gap = jnp.sqrt((within[:, None] - row_step * stride) ** 2 + (within[None, :] - col_step * stride) ** 2)
+            best = jnp.minimum(best, neighbour[:, None, :, None] + gap[None, :, None, :])
+    return best.reshape(rows * stride, cols * stride)
+
+
+def local_path_field(following, free, sources, agent_cell, stride: int, radius: int = LOCAL_RADIUS):
+    """float32[2r + 1, 2r + 1] map cells around ``agent_cell``: the field the path follower
+    descends at a planning stride.
+
+    The refined planning field (``refine``) is only right up to a planning cell: it ignores the
+    map's obstacles inside one, and at a door's edge it left two cells of equal value, where the
+    follower stopped for good. So the window's distances are recomputed on the map's own cells:
+    its border cells keep the refined values, its sources (frontiers or the goal) are 0, and 2r
+    relaxations carry them inward around the obstacles (``geodesic.relax_window``). Off the map
+    is +inf."""
+    coarse_radius = -(-radius // stride) + 1
+    coarse = geodesic.centred_window(following, agent_cell // stride, coarse_radius, jnp.inf)
+    # The refined coarse window starts (coarse_radius - agent_cell % stride ...) cells before the fine one.
+    offset = agent_cell % stride + coarse_radius * stride - radius
+    size = 2 * radius + 1
+    refined = lax.dynamic_slice(refine(coarse, stride), (offset[0], offset[1]), (size, size))
+    window_free = geodesic.centred_window(free, agent_cell, radius, False)
+    window_sources = geodesic.centred_window(sources, agent_cell, radius, False)
+    border = jnp.ones((size, size), bool).at[1:-1, 1:-1].set(False)
+    start = jnp.where(window_sources, 0.0, jnp.where(border, refined, jnp.inf))
+    return geodesic.relax_window(start, window_free, 2 * radius)
 
 
 def frontier_cells(global_map, free, agent_cell, min_distance_cells: float, visited=None):
@@ -155,23 +220,41 @@ def plan(
     sources = jnp.where(goal_seen, goal, frontiers)
     restart = (planner_state.age >= agent_config.replan_interval) | (goal_seen != planner_state.target_is_goal)
     restart = restart | episode_start
-    building = jnp.where(restart, geodesic.initial_cells(free, sources), planner_state.building)
-    building = geodesic.relax_cells(building, free, agent_config.relaxations_per_step)
+    # The wavefront runs on the planning grid (the map itself at stride 1).
+    stride = agent_config.planning_stride
+    planning_free = coarsen(free, stride)
+    planning_cell = agent_cell // stride
+    building = jnp.where(restart, geodesic.initial_cells(planning_free, coarsen(sources & free, stride)),
+                         planner_state.building)
+    building = geodesic.relax_cells(building, planning_free, agent_config.relaxations_per_step)
     following = jnp.where(episode_start, jnp.inf, planner_state.following)
     # Swap in the new field once its build is complete (the next step restarts it), or at
     # once when only the new one reaches the agent; swapping partial fields every step made
     # the agent dither between frontiers.
     age = jnp.where(restart, 1, planner_state.age + 1)
     complete = age >= agent_config.replan_interval
-    reaches_agent = jnp.isfinite(building[agent_cell[0], agent_cell[1]])
-    lost = ~jnp.isfinite(following[agent_cell[0], agent_cell[1]])
+    reaches_agent = jnp.isfinite(building[planning_cell[0], planning_cell[1]])
+    lost = ~jnp.isfinite(following[planning_cell[0], planning_cell[1]])
     swap = reaches_agent & (complete | lost)
     following = jnp.where(swap, building, following)
     following_is_goal = jnp.where(swap, goal_seen, planner_state.following_is_goal & ~episode_start)
-    calls_found = (goal_seen & following_is_goal
-                   & (following[agent_cell[0], agent_cell[1]] * world.cell_size < agent_config.found_call_distance))
-    action = geodesic.navigation_action(following * world.cell_size, pose.position, pose.body_heading, core_config,
-                                        obstacles=known_obstacles)
+    if stride == 1:
+        calls_found = (goal_seen & following_is_goal
+                       & (following[agent_cell[0], agent_cell[1]] * world.cell_size < agent_config.found_call_distance))
+        action = geodesic.navigation_action(following * world.cell_size, pose.position, pose.body_heading,
+                                            core_config, obstacles=known_obstacles)
+    else:
+        # The follower reads a window of the map's cells around the agent (local_path_field), the
+        # sources of the field it follows (the goal once seen, else the frontiers).
+        window = local_path_field(following, free, jnp.where(following_is_goal, goal, frontiers) & free, agent_cell,
+                                  stride)
+        origin = agent_cell - LOCAL_RADIUS
+        local_position = pose.position - origin[::-1].astype(jnp.float32) * world.cell_size
+        calls_found = (goal_seen & following_is_goal
+                       & (window[LOCAL_RADIUS, LOCAL_RADIUS] * world.cell_size < agent_config.found_call_distance))
+        action = geodesic.navigation_action(
+            window * world.cell_size, local_position, pose.body_heading, core_config,
+            obstacles=geodesic.centred_window(known_obstacles, agent_cell, LOCAL_RADIUS, True))
     new_state = PlannerState(
         following=following,
         building=building,

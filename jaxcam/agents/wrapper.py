@@ -64,7 +64,7 @@ class PlannerCameraEnv:
 
     def reset_to_episode(self, key: jax.Array, params: EnvParams, episode_index):
         _, env_state = self.env.reset_to_episode(key, params, episode_index)
-        planner_state = initial_planner_state(env_state.global_map.shape)
+        planner_state = initial_planner_state(env_state.global_map.shape, self.agent_config.planning_stride)
         planner_state, upcoming, calls_found = self._plan(planner_state, env_state, params,
                                                           episode_start=jnp.bool_(True), collided=jnp.bool_(False))
         core = self.env.config.core
