@@ -117,7 +117,7 @@ run_stage() {
       # The planner step in each sweep layout (geodesic.SweepLayout: columns in place or transposed, diagonal
       # costs precomputed or per line) on the padded houseexpo train bank (issue 15).
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.planner --batches ${PLANNER_BATCHES:-1024 4096} --layouts all \
-        --rows-per-iteration 8 16 --planning-strides 1 2 ;;
+        --rows-per-iteration 8 16 ;;
     benchbuckets)
       # Size-bucketed scene banks against the padded one, same call (issue 15): the full step on the houseexpo
       # train bank (the bucketed rows first: a padded 16,384-env bank may not fit), planning on the map's cells
