@@ -393,6 +393,9 @@ def parse_arguments(argv=None):
                              "with a panning camera; needs pip install jaxcam[mjx]; reports the camera motor's energy)")
     for option, help_text in NOISE_OPTIONS:
         parser.add_argument(option, type=float, default=0.0, help=help_text + " (default 0: off)")
+    parser.add_argument("--planning-stride", type=int, default=1, choices=[1, 2],
+                        help="map cells per planning cell of the fbe / occant wavefront (2: a 2x coarser planning "
+                             "grid, 4x fewer cells; default 1: plan on the map's cells)")
     parser.add_argument("--num-buckets", type=int, default=1,
                         help="sweep the scenes in this many buckets of similar size, each on a grid its size "
                              "(same episodes and results, less padding; default 1: one padded bank)")
@@ -467,7 +470,8 @@ def main(argv=None) -> int:
             if agent.learned:
                 name = f"{agent.name} ({Path(arguments.checkpoint).name})"
             summary = evaluate_agent(agent, arguments.family, arguments.split, episode_set, tuple(arguments.seeds),
-                                     arguments.steps, arguments.batch_size, agent_config=AgentConfig(),
+                                     arguments.steps, arguments.batch_size,
+                                     agent_config=AgentConfig(planning_stride=arguments.planning_stride),
                                      progress=not arguments.no_progress,
                                      camera=camera if agent.learned else None, name=name if agent.learned else None,
                                      mesh=mesh, found_rule=arguments.found_rule, embodiment=arguments.embodiment,
