@@ -16,6 +16,10 @@ the goal, and at episode start). The agent follows the newest field that already
 it. Each step therefore costs the same fixed work, and the field tracks the map with a lag
 of at most ``replan_interval`` steps. A collision map (cells found by bumping into them)
 joins the built map, as in Active Neural SLAM.
+
+With ``AgentConfig.planning_stride = 2`` the wavefront runs on a planning grid of 2 x 2 map
+cells (``coarsen``) and the agent follows ``local_path_field``, a window of the map's own
+cells around it seeded by the planning field (docs/design/environment.md has the SPL it keeps).
 """
 
 from __future__ import annotations
@@ -133,7 +137,7 @@ def local_path_field(following, free, sources, agent_cell, stride: int, radius: 
     is +inf."""
     coarse_radius = -(-radius // stride) + 1
     coarse = geodesic.centred_window(following, agent_cell // stride, coarse_radius, jnp.inf)
-    # The refined coarse window starts (coarse_radius - agent_cell % stride ...) cells before the fine one.
+    # The fine window starts ``offset`` cells into the refined coarse window (which starts on a planning cell).
     offset = agent_cell % stride + coarse_radius * stride - radius
     size = 2 * radius + 1
     refined = lax.dynamic_slice(refine(coarse, stride), (offset[0], offset[1]), (size, size))
