@@ -72,7 +72,8 @@ def markdown(rows: list[dict], command: str, num_episodes: int, family: str) -> 
 
     for row in rows:
         lines.append(f"| {row['agent']} | {row['stride']} | {row['spl']:.1f} | {row['success']:.1f} | "
-                     f"{row['progress']:.1f} | {change(row, 'spl')} | {change(row, 'success')} | {row['seconds']:.0f} |")
+                     f"{row['progress']:.1f} | {change(row, 'spl')} | {change(row, 'success')} | "
+                     f"{row['seconds']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
