@@ -42,10 +42,12 @@ COLUMNS = ["benchmark", "variant", "num_envs", "grid", "num_buckets", "cells_per
 H100_BANDWIDTH = 3.35e12  # bytes/s of an H100 SXM's HBM3 (NVIDIA's data sheet)
 
 
-def build(family: str, split: str, num_scenes: int | None, num_episodes: int):
+def build(family: str, split: str, num_scenes: int | None, num_episodes: int, planning_strides):
+    """({planning stride: the occant planner env}, params) on one bank."""
     env, params = make(family=family, split=split, num_scenes=num_scenes, num_episodes=num_episodes,
                        mapper="anticipated", reward="camera")
-    return PlannerCameraEnv(env, "occant", AgentConfig()), params
+    return {stride: PlannerCameraEnv(env, "occant", AgentConfig(planning_stride=stride))
+            for stride in planning_strides}, params
 
 
 def bucketed(wrapped, params, num_buckets: int, num_envs: int):
@@ -136,9 +138,8 @@ def main(argv=None):
     arguments = parser.parse_args(argv)
     writer = ResultWriter("env", COLUMNS)
     writer.header()
-    wrapped, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes)
-    agents = {stride: PlannerCameraEnv(wrapped.env, "occant", AgentConfig(planning_stride=stride))
-              for stride in arguments.planning_strides}
+    agents, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes,
+                           arguments.planning_strides)
     grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
     with keeping_rows(writer):
         numpy_rate = None

@@ -373,12 +373,7 @@ def relax_window(distance, free, rounds: int) -> jax.Array:
                                                                    jnp.float32(SQRT2), jnp.float32(INF)), distance)
 
 
-def centred_window(grid: jax.Array, centre_cell: jax.Array, half_size: int, fill) -> jax.Array:
-    """``grid[centre - half_size : centre + half_size + 1]`` in both axes, ``fill`` off the grid."""
-    return _centred_window(grid, centre_cell, half_size, fill)
-
-
-def _centred_window(grid: jax.Array, source_cell: jax.Array, half_size: int, fill):
+def centred_window(grid: jax.Array, source_cell: jax.Array, half_size: int, fill) -> jax.Array:
     """``grid[source - half_size : source + half_size + 1]`` in both axes, ``fill`` off the grid.
 
     A gather of the window alone: padding the whole grid instead would copy H*W cells per
@@ -514,7 +509,7 @@ def bounded_distance_field(free, source_cell, radius_cells: int, cell_size):
     if free.ndim != 2:
         raise ValueError(f"free must be a 2-D bool grid [H, W], got shape {free.shape}; vmap over batches")
     source_cell = jnp.asarray(source_cell, jnp.int32)
-    block = _centred_window(free, source_cell, radius_cells, False)
+    block = centred_window(free, source_cell, radius_cells, False)
     cells = _bounded_cells(block, radius_cells)
     return cells * jnp.asarray(cell_size, jnp.float32), source_cell - radius_cells
 
@@ -545,7 +540,7 @@ def bounded_distance_from_map(
     source_cell = jnp.asarray(source_cell, jnp.int32)
     margin = max(max(abs(row), abs(col)) for row, col in inflation_offsets(agent_radius, cell_size))
     # Off the grid reads as occupied, so the inflation treats it as an obstacle.
-    occupied = _centred_window(global_map, source_cell, radius_cells + margin, 2) == 2
+    occupied = centred_window(global_map, source_cell, radius_cells + margin, 2) == 2
     block = ~_inflate_window(occupied, margin, float(agent_radius), float(cell_size))
     if source_free:
         height, width = global_map.shape

@@ -104,7 +104,7 @@ def chosen(layout: str = "cpu", precision: str = "int16"):
     """Trace as on a backend whose sweep layout is LAYOUTS[layout], with the bounded kernel in
     ``precision`` (float32: as for a radius past the int16 range)."""
     with contextlib.ExitStack() as stack:
-        stack.enter_context(mock.patch.object(geodesic, "sweep_layout", lambda: LAYOUTS[layout]))
+        stack.enter_context(geodesic.layout_override(LAYOUTS[layout]))
         if precision == "float32":
             stack.enter_context(mock.patch.object(geodesic, "_int16_step_costs", lambda radius_cells: None))
         yield

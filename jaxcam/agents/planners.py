@@ -59,7 +59,7 @@ def planning_shape(shape, stride: int) -> tuple[int, int]:
     return -(-shape[0] // stride), -(-shape[1] // stride)
 
 
-def initial_planner_state(shape, stride: int = 1) -> PlannerState:
+def initial_planner_state(shape, stride: int) -> PlannerState:
     """The state at an episode's start for a map of ``shape``; the fields are on the planning grid
     (``AgentConfig.planning_stride``)."""
     infinity = jnp.full(planning_shape(shape, stride), jnp.inf, jnp.float32)
