@@ -558,7 +558,8 @@ class NumpyMultiON:
         # Planner state.
         self.following = np.full(shape, np.inf)
         self.age = 0
-        self.target_is_goal = False
+        self.target_goal = -1  # the goal index the last plan was made for, -1 for frontiers
+        self.following_goal = -1
         self.bumped = np.zeros(shape, bool)
         self.visited = np.zeros(shape, bool)
 
@@ -657,15 +658,21 @@ class NumpyMultiON:
         known = np.where(self.bumped, np.uint8(OCCUPIED), self.global_map)
         known_obstacles = known == OCCUPIED
         goal_seen = bool(self.goals_seen[self.goal_index])
-        restart = self.age >= agent.replan_interval or goal_seen != self.target_is_goal or episode_start
+        target_goal = self.goal_index if goal_seen else -1
+        restart = self.age >= agent.replan_interval or target_goal != self.target_goal or episode_start
         self.age = 1 if restart else self.age + 1
-        self.target_is_goal = goal_seen
+        self.target_goal = target_goal
+        if self.following_goal not in (-1, self.goal_index):  # planned to the goal just found: plan afresh
+            self.following[:] = np.inf
+            self.following_goal = -1
         agent_cell = self._cell(self.position)
         if restart:
             free = built_map_free(known_obstacles, self.structure)
             if goal_seen:
+                goal = tuple(self.goal_cells[self.goal_index])
                 sources = np.zeros_like(free)
-                sources[tuple(self.goal_cells[self.goal_index])] = True
+                sources[goal] = True
+                free[goal] |= not known_obstacles[goal]  # the goal stays a source under an inflated obstacle
             else:
                 sources = self._frontiers(known, free, agent_cell)
             source_index = np.flatnonzero(sources & free)
@@ -673,7 +680,7 @@ class NumpyMultiON:
             if source_index.size:
                 field = dijkstra(self.graphs.graph(free), indices=source_index, min_only=True).reshape(free.shape)
             if np.isfinite(field[agent_cell]) or not np.isfinite(self.following[agent_cell]):
-                self.following = field
+                self.following, self.following_goal = field, target_goal
         return navigation_action(self.following * self.cell_size, self.position, self.body_heading,
                                  known_obstacles, self.config)
 
@@ -705,12 +712,6 @@ class NumpyMultiON:
         c0, c1 = max(0, agent_col - reach), min(width, agent_col + reach + 1)
         block[r0 - agent_row + reach:r1 - agent_row + reach, c0 - agent_col + reach:c1 - agent_col + reach] = (
             self.global_map[r0:r1, c0:c1])
-        free = built_map_free(block == OCCUPIED, self.structure)[margin:-margin, margin:-margin]
-        free[radius, radius] = True  # the agent stands there
-        distances_cells = dijkstra(self.graphs.graph(free), indices=radius * (2 * radius + 1) + radius,
-                                   limit=radius)
-        window = distances_cells.reshape(free.shape) * self.cell_size
-
         points = heuristic_config.num_points
         camera_angle = self.camera_heading * self.step_angle
         point_angles = camera_angle + 2 * math.pi * np.arange(points) / points
@@ -719,6 +720,23 @@ class NumpyMultiON:
         point_rows = np.floor(point_y / self.cell_size).astype(np.int64)
         point_cols = np.floor(point_x / self.cell_size).astype(np.int64)
         local_rows, local_cols = point_rows - agent_row + radius, point_cols - agent_col + radius
+        # As the reference: occupied cells block (inflated only with inflate_obstacles) and a patch
+        # around each point is free, inside the grid.
+        if heuristic_config.inflate_obstacles:
+            free = built_map_free(block == OCCUPIED, self.structure)[margin:-margin, margin:-margin]
+        else:
+            free = (block != OCCUPIED)[margin:-margin, margin:-margin]
+        patch = heuristic_config.target_free_cells
+        window_rows = np.arange(free.shape[0])[:, None]
+        window_cols = np.arange(free.shape[1])[None, :]
+        in_grid = ((window_rows + agent_row - radius >= 0) & (window_rows + agent_row - radius < height)
+                   & (window_cols + agent_col - radius >= 0) & (window_cols + agent_col - radius < width))
+        for row, col in zip(local_rows, local_cols, strict=True) if patch else ():
+            free |= (np.abs(window_rows - row) <= patch) & (np.abs(window_cols - col) <= patch) & in_grid
+        free[radius, radius] = True  # the agent stands there
+        distances_cells = dijkstra(self.graphs.graph(free), indices=radius * (2 * radius + 1) + radius,
+                                   limit=radius)
+        window = distances_cells.reshape(free.shape) * self.cell_size
         in_window = (local_rows >= 0) & (local_rows < free.shape[0]) & (local_cols >= 0) & (local_cols < free.shape[1])
         distances = np.full(points, np.inf)
         distances[in_window] = window[local_rows[in_window], local_cols[in_window]]

@@ -169,6 +169,10 @@ class HeuristicConfig:
     fallback_shift_degrees: float = 30.0  # body direction shifted by the upcoming turn (ref)
     distance_stride: int = 1  # >1: its geodesic runs on cells this many times coarser, blocked where any
     # fine cell is (conservative, approximate, ~stride^3 cheaper); 1 = exact at map resolution (ours)
+    inflate_obstacles: bool = False  # plan the point distances with obstacles inflated by the agent radius
+    # (True: the navigation planners' map) or on the occupied cells alone (ref: planner/test.py)
+    target_free_cells: int = 3  # cells freed around each circle point, a (2n+1)^2 patch (ref: local_free_size
+    # 0.25 m / 0.08 m, planner/test.py); 0 frees none
 
     @property
     def gamma(self) -> float:
@@ -180,6 +184,7 @@ class HeuristicConfig:
         _require(self.gamma_factor > 1.0, f"gamma_factor must be > 1 (gamma > r), got {self.gamma_factor}")
         _require(self.direction_bins >= 1, f"direction_bins must be >= 1, got {self.direction_bins}")
         _require(self.distance_stride >= 1, f"distance_stride must be >= 1, got {self.distance_stride}")
+        _require(self.target_free_cells >= 0, f"target_free_cells must be >= 0, got {self.target_free_cells}")
 
 
 @dataclass(frozen=True)
@@ -212,6 +217,8 @@ class EpisodeConfig:
     # "agent": the agent calls FOUND (kinematics.CALL_FOUND) and a call farther than found_distance from the
     # goal ends the episode as a failure (ref: the planner agents of ActiveCamera, core/env.py)
     num_colors: int = 8  # goal cylinder colours, drawn without replacement (ref)
+    opening_turns: int = 3  # the first steps of every episode turn body and camera LEFT, whatever the agent
+    # chose (ref: camera_action.py joint_action, "time_steps < 3"); 0 leaves every step to the agent
 
     def validate(self) -> None:
         _require(self.num_goals in (1, 2, 3), f"num_goals must be 1, 2 or 3 (1-ON..3-ON), got {self.num_goals}")
@@ -221,6 +228,7 @@ class EpisodeConfig:
         )
         _require(self.found_distance > 0, f"found_distance must be > 0 metres, got {self.found_distance}")
         _require(self.found_rule in FOUND_RULES, f"found_rule must be one of {FOUND_RULES}, got {self.found_rule!r}")
+        _require(self.opening_turns >= 0, f"opening_turns must be >= 0, got {self.opening_turns}")
         _require(
             self.num_goals <= self.num_colors <= 8,
             f"num_colors must be in [num_goals, 8], got {self.num_colors}",
@@ -250,11 +258,16 @@ class AgentConfig:
     found_call_distance: float = 0.4
     """Metres: with EpisodeConfig.found_rule "agent", a planner calls FOUND once its planned path to the
     seen goal is shorter than this (ref: 5 cells, ActiveCamera utils.py)."""
+    found_call_collisions: int = 5
+    """With EpisodeConfig.found_rule "agent", a planner calls FOUND for the seen goal after this many blocked
+    FORWARD moves in a row (ref: ``collided_times >= 5``, ActiveCamera utils.py)."""
 
     def validate(self) -> None:
         _require(self.frontier_min_distance_cells >= 0, "frontier_min_distance_cells must be >= 0")
         _require(self.found_call_distance > 0,
                  f"found_call_distance must be > 0 metres, got {self.found_call_distance}")
+        _require(self.found_call_collisions >= 1,
+                 f"found_call_collisions must be >= 1, got {self.found_call_collisions}")
         _require(self.visited_radius >= 0, f"visited_radius must be >= 0 metres, got {self.visited_radius}")
         _require(self.replan_interval >= 1, f"replan_interval must be >= 1, got {self.replan_interval}")
         _require(self.relaxations_per_step >= 1, f"relaxations_per_step must be >= 1, got {self.relaxations_per_step}")

@@ -11,9 +11,13 @@ Auto-reset is folded into the step rather than computed as a second branch: the 
 ``done`` from the move alone (FOUND and the budget need only the new pose), swaps in the next
 episode's start pose and an empty map where done, and then senses and maps *once* from
 whichever pose is current. Under ``vmap`` a separate reset branch would run the sensor and the
-mapper twice per step for every env. The price: on the final step of an episode the camera
-reward has no area term (the new view belongs to the next episode); the heuristic term and the
-turn penalty are measured on the move itself, before the reset, and are paid as on any step.
+mapper twice per step for every env. The price: with auto-reset, on the final step of an episode
+the camera reward has no area term (the new view belongs to the next episode); the heuristic
+term and the turn penalty are measured on the move itself, before the reset, and are paid as on
+any step. Without auto-reset (evaluation sweeps) the final step keeps its area term (ref).
+
+The first ``EpisodeConfig.opening_turns`` steps of an episode turn body and camera LEFT whatever
+the agent chose (ref): a 90 deg look around before the agent acts.
 
 Scenes and episodes (with their ground-truth goal distance fields) live in ``EnvParams`` as
 device arrays that every env indexes; state per env is the pose, the built map and counters.
@@ -211,6 +215,10 @@ class MultiON:
         config = self.config
         world = config.core.world
         action = jnp.asarray(action, jnp.int32)
+        # The episode opens with a look around: body and camera turn LEFT together (the motor
+        # stays) for the first opening_turns steps, whatever the agent chose (ref).
+        opening = state.time < config.episode.opening_turns
+        action = jnp.where(opening, jnp.array([kinematics.TURN_LEFT, kinematics.TURN_CAMERA_LEFT], jnp.int32), action)
         navigation_action, camera_action = action[0], action[1]
         scene_index = params.episodes.scene_index[state.episode_index]
         occupancy = params.scenes.occupancy[scene_index]
@@ -289,8 +297,12 @@ class MultiON:
                                                self.scene_extent(state, params))
         angle = self._angle_to_heuristic(state.pose, result)
         done = transition.terminated | transition.truncated
-        # On the final step the new view belongs to the next episode: no area term.
-        area_gain = jnp.where(done, 0.0, state.explored_area - transition.previous_explored_area)
+        # With auto-reset, the view sensed on an episode's final step belongs to the next episode:
+        # no area term there (the reference keeps it; one step in an episode of 500-2,500). Without
+        # it (evaluation), the final view is the episode's own and counts, as in the reference.
+        area_gain = state.explored_area - transition.previous_explored_area
+        if self.config.auto_reset:
+            area_gain = jnp.where(done, 0.0, area_gain)
         reward_camera = camera_reward(
             transition.heuristic_angle_before, transition.heuristic_angle_after, area_gain,
             transition.motor_moved, params.heuristic_scale, params.area_scale, params.turn_penalty,

@@ -40,6 +40,7 @@ from jaxcam.agents import (
     initial_camera_state,
 )
 from jaxcam.agents.end_to_end import EndToEndConfig, EndToEndEnv, env_config
+from jaxcam.agents.planners import FOUND_TRIGGERS
 from jaxcam.config import EMBODIMENTS, FOUND_RULES, AgentConfig, WorldConfig
 from jaxcam.registry import FAMILIES, make
 
@@ -132,6 +133,15 @@ def agent_step(wrapped: PlannerCameraEnv, camera: CameraPolicy, params, camera_p
     return observation, state, camera_state, reward, terminated, truncated, info
 
 
+def found_call_metrics(wrapped) -> tuple[str, ...]:
+    """Under the agent's own FOUND (``EpisodeConfig.found_rule = "agent"``), the per-episode
+    metrics "an episode ended by a false FOUND of this trigger" (``planners.FOUND_TRIGGERS``), so
+    that a table says why the agent rule fails episodes; none under the oracle rule."""
+    if not isinstance(wrapped, PlannerCameraEnv) or wrapped.config.episode.found_rule != "agent":
+        return ()
+    return tuple("false_found_" + name.replace(" ", "_") for name in FOUND_TRIGGERS[1:])
+
+
 def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
     """A jitted function (params, episode_index int32[B], keys [B], camera_params) -> (final metrics, curves).
 
@@ -146,7 +156,8 @@ def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
         observation, state, camera_state, run_key = start_episode(wrapped, camera, params, episode_index, key)
         zero = jnp.zeros((), jnp.float32)
         extra_metrics = wrapped.env.embodiment.metrics  # e.g. the MJX camera motor's energy
-        record = {name: zero for name in METRICS + extra_metrics} | {"episode_length": jnp.zeros((), jnp.int32)}
+        record = {name: zero for name in METRICS + extra_metrics + found_call_metrics(wrapped)}
+        record = record | {"episode_length": jnp.zeros((), jnp.int32)}
         camera_return = zero
         carry = (observation, state, camera_state, jnp.bool_(False), record, camera_return, state.env.explored_area,
                  jnp.all(state.env.goals_seen))
@@ -155,6 +166,8 @@ def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
             observation, state, camera_state, done, record, camera_return, area, all_seen = carry
             observation, state, camera_state, reward, terminated, truncated, info = agent_step(
                 wrapped, camera, params, camera_params, observation, state, camera_state, step_key)
+            for trigger, name in enumerate(found_call_metrics(wrapped), start=1):
+                info[name] = info["false_found"] & (info["found_trigger"] == trigger)
             camera_return = camera_return + jnp.where(done, 0.0, reward)
             ends_now = (terminated | truncated) & ~done
             record = {name: jnp.where(ends_now, info[name].astype(value.dtype), value)

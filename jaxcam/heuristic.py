@@ -3,8 +3,9 @@
 K points lie on a circle of radius r around the agent, at world angles camera + 2 pi i / K
 (i = 0 is the camera direction; ref). A point is *explorable* when its cell of the built global
 map is unexplored and its geodesic distance from the agent on the built map (free and
-unexplored cells navigable, occupied cells inflated by the agent radius) is below
-gamma = gamma_factor * r: nothing blocks the way there, and looking at it shows unknown space.
+unexplored cells navigable; as in the reference, occupied cells block without inflation, and a
+small patch around each point is free) is below gamma = gamma_factor * r: nothing blocks the
+way there, and looking at it shows unknown space.
 theta* is the explorable point nearest to the camera direction, searched both ways: i = 0,
 then i = 1 (left, counter-clockwise) before i = K - 1 (right), then 2 before K - 2, and so on;
 a tie between the two sides goes to the left. If no point is explorable, theta* is the body
@@ -103,15 +104,20 @@ def _check_inputs(global_map) -> None:
         )
 
 
-def _distance_window(global_map, agent_cell, config: CoreConfig, extent):
+def _distance_window(global_map, agent_cell, point_cells, config: CoreConfig, extent):
     """(window float32[2R+1, 2R+1] metres, origin int32[2]): geodesic distance from the agent's
     cell on the built map, exact below R cells (``geodesic.bounded_distance_field``).
 
-    Only a block of R + margin cells around the agent is read and turned into the built map
-    (``geodesic.built_map_free``, whose obstacle inflation needs the margin), so the cost does
-    not grow with the grid. The agent's own cell counts as free: the agent stands there, and a
-    valid position can lie in a cell whose centre is within the agent radius of an obstacle
-    (diagonally next to a corner), which would otherwise hide every point.
+    Only a block of R + margin cells around the agent is read and turned into the navigable
+    cells, so the cost does not grow with the grid. As in the reference (``planner/test.py``)
+    the occupied cells alone block (``HeuristicConfig.inflate_obstacles`` inflates them by the
+    agent radius, as the navigation planners do, which needs the margin), and a patch of
+    ``target_free_cells`` around each circle point (``point_cells`` int32[K, 2]) is free: the
+    reference frees it around the target of each plan. The patches are freed together, for one
+    wavefront from the agent; they lie some 23 cells apart, so a patch opens no way to another
+    point. The agent's own cell counts as free: the agent stands there, and a valid position can
+    lie in a cell whose centre is within the agent radius of an obstacle (diagonally next to a
+    corner), which would otherwise hide every point.
     """
     world = config.world
     radius = radius_cells(config)
@@ -135,7 +141,17 @@ def _distance_window(global_map, agent_cell, config: CoreConfig, extent):
     block = jnp.where(in_scene, block, jnp.uint8(2))
     local_agent = agent_cell - origin
     is_agent = (jnp.arange(size)[:, None] == local_agent[0]) & (jnp.arange(size)[None, :] == local_agent[1])
-    free = geodesic.built_map_free(block, world.agent_radius, world.cell_size) | is_agent
+    if config.heuristic.inflate_obstacles:
+        free = geodesic.built_map_free(block, world.agent_radius, world.cell_size)
+    else:
+        free = block != 2
+    patch = config.heuristic.target_free_cells
+    if patch:
+        local_points = point_cells - origin
+        near_row = jnp.abs(offsets[None, :] - local_points[:, :1]) <= patch  # [K, size]
+        near_col = jnp.abs(offsets[None, :] - local_points[:, 1:]) <= patch
+        free = free | (jnp.any(near_row[:, :, None] & near_col[:, None, :], axis=0) & in_scene)
+    free = free | is_agent
     stride = config.heuristic.distance_stride
     if stride == 1:
         window, local_origin = geodesic.bounded_distance_field(free, local_agent, radius, world.cell_size)
@@ -197,7 +213,7 @@ def heuristic_direction(global_map, pose, upcoming_navigation_action, config: Co
 
     extent = jnp.asarray((height, width) if extent is None else extent, jnp.int32)
     agent_cell = jnp.floor(position[::-1] / cell_size).astype(jnp.int32)
-    window, window_origin = _distance_window(global_map, agent_cell, config, extent)
+    window, window_origin = _distance_window(global_map, agent_cell, point_cells, config, extent)
     distances = geodesic.lookup_window(window, window_origin, point_cells)
 
     inside = (

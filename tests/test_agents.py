@@ -1,6 +1,7 @@
 """Planner agents, rule-based cameras, the planner wrapper and the evaluation sweep."""
 
 import dataclasses
+import functools
 import json
 
 import jax
@@ -77,6 +78,157 @@ def test_reference_goal_rule_walks_each_leg_to_the_goal(house):
     agent_rule, _ = _sweep(house, "oracle+fixed", found_rule="agent")
     assert agent_rule["success"].min() == 1.0
     assert np.all(agent_rule["episode_length"] > oracle_rule["episode_length"])
+
+
+RULE_CAMERAS = ("fixed", "random", "swing", "heuristic", "spin")
+
+
+def _any_rule_camera(agent_config):
+    """Every rule camera in one compiled program: the camera of each env is the one its
+    ``camera_index`` (a batch axis) names, so one compile covers them all."""
+
+    def act(camera_index, observation, state, key):
+        camera_input = CameraInput(relative_heading=observation["camera_relative_heading"],
+                                   upcoming_navigation_action=observation["upcoming_navigation_action"],
+                                   heuristic_relative_angle=observation["heuristic_relative_angle"], key=key)
+        choices = [camera_action(name, camera_input, state, 30.0, agent_config) for name in RULE_CAMERAS]
+        actions = jnp.stack([action for action, _ in choices])
+        states = jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *[new for _, new in choices])
+        return actions[camera_index], jax.tree_util.tree_map(lambda leaf: leaf[camera_index], states)
+
+    return act
+
+
+@functools.cache
+def _agent_rule_rollout(navigation: str, steps: int):
+    """A jitted rollout of a planner under the agent's own FOUND, every rule camera, recording per
+    step the trigger of the FOUND called, whether it was false, and the goal the followed field
+    was planned for."""
+    from jaxcam.agents import MAPPER_OF
+
+    config = EpisodeConfig(num_goals=2, found_rule="agent")
+    core = EnvConfig().core
+    core = core.replace(map=core.map.__class__(mapper=MAPPER_OF[navigation]))
+    env = MultiON(EnvConfig(core=core, episode=config, auto_reset=False, reward="camera"))
+    wrapped = PlannerCameraEnv(env, navigation, AgentConfig())
+    act = _any_rule_camera(wrapped.agent_config)
+
+    def one(params, episode_index, camera_index, key):
+        observation, state = wrapped.reset_to_episode(key, params, episode_index)
+
+        def body(carry, step_key):
+            observation, state, camera_state, done = carry
+            camera_key, env_key = jax.random.split(step_key)
+            action, camera_state = act(camera_index, observation, camera_state, camera_key)
+            observation, state, _, terminated, truncated, info = wrapped.step(env_key, state, action, params)
+            trace = {"trigger": jnp.where(done, 0, info["found_trigger"]), "false_found": info["false_found"] & ~done,
+                     "found": info["found"] & ~done, "goal_index": state.env.goal_index,
+                     "following_goal": state.planner.following_goal, "done": done}
+            return (observation, state, camera_state, done | terminated | truncated), trace
+
+        carry = (observation, state, initial_camera_state(), jnp.bool_(False))
+        return jax.lax.scan(body, carry, jax.random.split(key, steps))[1]
+
+    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
+
+
+@pytest.mark.parametrize("navigation", ["fbe", "occant"])
+@settings(max_examples=2, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_agent_rule_calls_found_on_a_short_path_only_near_the_goal_and_plans_each_goal_afresh(house, navigation,
+                                                                                                 seed):
+    """Over random episodes, every rule camera: a FOUND the planner calls because its path is
+    short is never farther than 1.5 m from the goal, and once a goal is found the agent never
+    follows that goal's field again (the old planner kept it when the next goal had been seen,
+    stood at distance 0 on it and called a false FOUND at once)."""
+    from jaxcam.agents.planners import NO_GOAL, PATH_SHORT
+
+    bank, _, _, _ = house
+    config = EpisodeConfig(num_goals=2)
+    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 4, seed, config,
+                                                   scene_names=bank.names, chunk_size=4)
+    params = EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields))
+    count = len(RULE_CAMERAS) * episode_set.num_episodes
+    episode_index = jnp.tile(jnp.arange(episode_set.num_episodes, dtype=jnp.int32), len(RULE_CAMERAS))
+    camera_index = jnp.repeat(jnp.arange(len(RULE_CAMERAS), dtype=jnp.int32), episode_set.num_episodes)
+    keys = jax.random.split(jax.random.PRNGKey(seed), count)
+    trace = jax.tree_util.tree_map(np.asarray, _agent_rule_rollout(navigation, 250)(params, episode_index,
+                                                                                     camera_index, keys))
+    short_calls = trace["trigger"] == PATH_SHORT
+    assert short_calls.any(), "the planner never called FOUND: the test checks nothing"
+    assert not (short_calls & trace["false_found"]).any(), "a FOUND on a short path farther than 1.5 m from the goal"
+    live = ~trace["done"]
+    assert np.all((trace["following_goal"][live] == NO_GOAL)
+                  | (trace["following_goal"][live] == trace["goal_index"][live]))
+    # The second goal is found as well, so the test sees plans made afresh after a found goal.
+    assert trace["found"].sum(axis=1).max() == 2
+
+
+@functools.cache
+def _jitted_plan(navigation: str, core_config, agent_config):
+    from jaxcam.agents.planners import plan
+
+    return jax.jit(functools.partial(plan, navigation, core_config=core_config, agent_config=agent_config))
+
+
+def _plan_setup(house, navigation="occant"):
+    """(wrapped env, params, the start state of episode 0) under the agent's own FOUND."""
+    wrapped, params = _planner_env(house, navigation, "anticipated", found_rule="agent")
+    _, state = jax.jit(wrapped.reset_to_episode)(jax.random.PRNGKey(0), params, jnp.int32(0))
+    return wrapped, params, state
+
+
+def _plan_steps(setup, global_map, goal_seen, collided, steps=None):
+    """The planner's found triggers over ``steps`` calls on a fixed map and pose (episode 0's start)."""
+    wrapped, params, state = setup
+    plan = _jitted_plan(wrapped.navigation, wrapped.config.core, wrapped.agent_config)
+    planner_state = state.planner
+    triggers = []
+    for step, collided_now in enumerate(collided if steps is None else [collided] * steps):
+        planner_state, _, trigger = plan(planner_state, jnp.asarray(global_map, jnp.uint8), state.env.pose,
+                                         jnp.int32(0), jnp.int32(0), jnp.bool_(goal_seen), jnp.bool_(step == 0),
+                                         jnp.bool_(collided_now), params.episodes, params.scenes.occupancy[0])
+        triggers.append(int(trigger))
+    return triggers
+
+
+def _true_map(params):
+    return np.where(np.asarray(params.scenes.occupancy[0]), 2, 1).astype(np.uint8)
+
+
+def test_agent_rule_calls_found_when_a_completed_plan_cannot_reach_the_goal(house):
+    """The reference's second trigger: a plan to the seen goal that fails (here a mapped ring of
+    walls around the goal) makes the planner call FOUND, once the plan is complete."""
+    from jaxcam.agents.planners import NOT_CALLED, PLANNING_FAILED
+
+    interval = AgentConfig().replan_interval
+    setup = _plan_setup(house)
+    params = setup[1]
+    global_map = _true_map(params)
+    row, col = np.asarray(params.episodes.goal_cells[0, 0])
+    ring = np.zeros_like(global_map, bool)
+    ring[row - 4: row + 5, col - 4: col + 5] = True
+    ring[row - 3: row + 4, col - 3: col + 4] = False
+    triggers = _plan_steps(setup, np.where(ring, 2, global_map), True, False, steps=interval + 1)
+    assert triggers[: interval - 1] == [NOT_CALLED] * (interval - 1)
+    assert triggers[interval - 1] == PLANNING_FAILED
+    # The same map without the ring: the plan reaches the agent, no call (the goal is far).
+    triggers = _plan_steps(setup, global_map, True, False, steps=interval + 1)
+    assert set(triggers) == {NOT_CALLED}
+
+
+def test_agent_rule_calls_found_after_five_collisions_in_a_row(house):
+    """The reference's third trigger: 5 blocked moves in a row with the goal seen; a free move
+    resets the count, and with the goal unseen nothing is called."""
+    from jaxcam.agents.planners import COLLISIONS, NOT_CALLED
+
+    setup = _plan_setup(house)
+    global_map = _true_map(setup[1])
+    bumps = [False, True, True, True, True, False, True, True, True, True, True]
+    triggers = _plan_steps(setup, global_map, True, bumps)
+    assert triggers == [NOT_CALLED] * 10 + [COLLISIONS]
+    triggers = _plan_steps(setup, global_map, False, bumps)
+    assert set(triggers) == {NOT_CALLED}
 
 
 def test_planners_find_goals_and_metrics_obey_their_bounds(house):

@@ -175,9 +175,17 @@ def test_impossible_episode_rule_is_a_clear_error():
         episodes.sample_episodes(bank.navigable, bank.cell_size, 4, 0, EpisodeConfig(num_goals=3), chunk_size=4)
 
 
+def _after_opening(env, state):
+    """The state as if the episode's opening turns (``EpisodeConfig.opening_turns``) were over, so
+    that the next step takes the test's action."""
+    return state.replace(time=jnp.int32(env.config.episode.opening_turns))
+
+
 def _turning_in_place(env, params, target_degrees_from_camera: float):
-    """A reset state whose heuristic target is a world point ``target_degrees_from_camera`` left of the camera."""
+    """A state after the opening whose heuristic target is a world point ``target_degrees_from_camera``
+    left of the camera."""
     _, state = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
+    state = _after_opening(env, state)
     radius = env.config.core.heuristic.radius
     camera = float(heading_radians(state.pose.camera_heading, env.config.core.world))
     angle = camera + np.radians(target_degrees_from_camera)
@@ -227,6 +235,7 @@ def test_agent_found_rule_needs_the_call_and_a_wrong_call_fails_the_episode():
     env = MultiON(EnvConfig(episode=dataclasses.replace(episode_config, found_rule="agent"), auto_reset=False))
     assert env.num_actions == (4, 3)
     _, start = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
+    start = _after_opening(env, start)
     step = jax.jit(env.step)
     goals = episodes.cell_centres(params.episodes.goal_cells[0], params.scenes.cell_size)
     near_goal = start.replace(pose=start.pose.replace(position=goals[0]))
@@ -246,3 +255,28 @@ def test_agent_found_rule_needs_the_call_and_a_wrong_call_fails_the_episode():
     _, state, _, terminated, truncated, info = step(jax.random.PRNGKey(3), start, call, params)
     assert bool(terminated) and not bool(truncated) and bool(info["false_found"])
     assert float(info["success"]) == 0.0 and float(info["progress"]) == 0.0
+
+
+def test_each_episode_opens_with_three_left_turns_of_body_and_camera(setting, jitted_step):
+    """The reference's opening (``EpisodeConfig.opening_turns``): whatever the agent chose, the
+    first 3 steps turn body and camera LEFT together (the motor stays); then the agent acts."""
+    env, params, _ = setting
+    assert env.config.episode.opening_turns == 3
+    _, state = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
+    heading = int(state.pose.body_heading)
+    chosen = jnp.array([kinematics.FORWARD, kinematics.TURN_CAMERA_RIGHT], jnp.int32)
+    for step in range(1, 4):
+        _, state, _, _, _, info = jitted_step(jax.random.PRNGKey(step), state, chosen, params)
+        assert int(state.pose.body_heading) == (heading + step) % 12
+        assert int(kinematics.relative_camera_heading(state.pose, env.config.core.world)) == 0
+        assert not bool(info["motor_moved"])
+        np.testing.assert_array_equal(np.asarray(state.previous_action), [kinematics.TURN_LEFT,
+                                                                          kinematics.TURN_CAMERA_LEFT])
+    _, state, _, _, _, info = jitted_step(jax.random.PRNGKey(4), state, chosen, params)
+    assert bool(info["motor_moved"]) and int(state.pose.body_heading) == (heading + 3) % 12
+    # With no opening the agent's first action is taken.
+    no_opening = MultiON(dataclasses.replace(env.config, episode=dataclasses.replace(env.config.episode,
+                                                                                     opening_turns=0)))
+    _, state = jax.jit(no_opening.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
+    _, state, _, _, _, info = jax.jit(no_opening.step)(jax.random.PRNGKey(1), state, chosen, params)
+    assert bool(info["motor_moved"]) and int(state.pose.body_heading) == heading

@@ -156,25 +156,37 @@ def test_grid_edges_and_small_grids():
     assert degrees(result.theta_star) == 0 and int(result.relative_bin) == 18
 
 
+# The reference's heuristic map (occupied cells block, a 3-cell patch free around each point) and
+# the navigation planners' map (obstacles inflated by the agent radius, no patch).
+REFERENCE_MAP = CONFIG
+INFLATED_MAP = CONFIG.replace(heuristic=HeuristicConfig(inflate_obstacles=True, target_free_cells=0))
+
+
 @settings(max_examples=25, deadline=None)
-@given(st.integers(0, 10_000))
-def test_distances_match_the_full_grid_kernel_and_the_bin_matches_theta(seed):
+@given(st.integers(0, 10_000), st.sampled_from([REFERENCE_MAP, INFLATED_MAP]))
+def test_distances_match_the_full_grid_kernel_and_the_bin_matches_theta(seed, config):
     rng = np.random.default_rng(seed)
     global_map = rng.choice(np.array([0, 1, 2], np.uint8), size=(90, 90), p=[0.55, 0.35, 0.10])
     global_map[40:50, 40:50] = FREE
     position = (np.array([45, 45]) + rng.uniform(0.05, 0.95, 2)) * CELL
     camera, body = int(rng.integers(0, 12)), int(rng.integers(0, 12))
     action = int(rng.integers(0, 3))
-    result = run(global_map, camera, body, action, position)
-    # Distances: the full-grid wavefront on the built map, where below gamma.
-    free = np.array(geodesic.built_map_free(jnp.asarray(global_map), CONFIG.world.agent_radius, CELL))
+    result = run(global_map, camera, body, action, position, config=config)
+    angles = camera * math.pi / 6 + 2 * math.pi * np.arange(8) / 8
+    cells = np.floor((position + 2.4 * np.stack([np.cos(angles), np.sin(angles)], -1)) / CELL).astype(int)
+    # Distances: the full-grid wavefront on the heuristic's map, where below gamma.
+    if config.heuristic.inflate_obstacles:
+        free = np.array(geodesic.built_map_free(jnp.asarray(global_map), CONFIG.world.agent_radius, CELL))
+    else:
+        free = global_map != OCCUPIED
+    patch = config.heuristic.target_free_cells
+    for col, row in cells if patch else ():
+        free[max(0, row - patch): row + patch + 1, max(0, col - patch): col + patch + 1] = True
     agent_cell = (int(position[1] / CELL), int(position[0] / CELL))
     free[agent_cell] = True
     sources = np.zeros_like(free)
     sources[agent_cell] = True
     field = np.asarray(_distance_field(jnp.asarray(free), jnp.asarray(sources), CELL))
-    angles = camera * math.pi / 6 + 2 * math.pi * np.arange(8) / 8
-    cells = np.floor((position + 2.4 * np.stack([np.cos(angles), np.sin(angles)], -1)) / CELL).astype(int)
     expected = field[cells[:, 1], cells[:, 0]]
     got = np.asarray(result.point_distances)
     below = expected < CONFIG.heuristic.gamma - 1e-4

@@ -47,10 +47,19 @@ class PlannerState:
     following: jax.Array  # float32[H, W] cells: the field the agent descends
     building: jax.Array  # float32[H, W] cells: the field being relaxed
     age: jax.Array  # int32: steps since ``building`` restarted
-    target_is_goal: jax.Array  # bool: ``building`` has the goal as source (else frontiers)
-    following_is_goal: jax.Array  # bool: ``following`` has the goal as source
+    building_goal: jax.Array  # int32: the goal index ``building`` has as its source, NO_GOAL for frontiers
+    following_goal: jax.Array  # int32: the goal index ``following`` has as its source, NO_GOAL for frontiers
+    collisions: jax.Array  # int32: consecutive blocked FORWARD moves up to now
     bumped: jax.Array  # bool[H, W]: obstacle cells found by collisions (the collision map)
     visited: jax.Array  # bool[H, W]: cells within visited_radius of a past position
+
+
+# The source of a field made of frontiers rather than a goal.
+NO_GOAL = -1
+
+# Why a planner calls FOUND (``plan``'s ``found_trigger``; the reference's three triggers, SPEC 1).
+NOT_CALLED, PATH_SHORT, PLANNING_FAILED, COLLISIONS = 0, 1, 2, 3
+FOUND_TRIGGERS = ("not called", "path short", "planning failed", "collisions")
 
 
 def planning_shape(shape, stride: int) -> tuple[int, int]:
@@ -63,10 +72,10 @@ def initial_planner_state(shape, stride: int) -> PlannerState:
     """The state at an episode's start for a map of ``shape``; the fields are on the planning grid
     (``AgentConfig.planning_stride``)."""
     infinity = jnp.full(planning_shape(shape, stride), jnp.inf, jnp.float32)
+    no_goal = jnp.full((), NO_GOAL, jnp.int32)
     return PlannerState(following=infinity, building=infinity, age=jnp.zeros((), jnp.int32),
-                        target_is_goal=jnp.zeros((), bool), following_is_goal=jnp.zeros((), bool),
-                        bumped=jnp.zeros(shape, bool),
-                        visited=jnp.zeros(shape, bool))
+                        building_goal=no_goal, following_goal=no_goal, collisions=jnp.zeros((), jnp.int32),
+                        bumped=jnp.zeros(shape, bool), visited=jnp.zeros(shape, bool))
 
 
 def mark_collision(bumped, scene_occupancy, pose, collided, world):
@@ -180,10 +189,19 @@ def plan(
     agent_config: AgentConfig,
     scene_extent=None,
 ):
-    """(new PlannerState, navigation action int32, calls FOUND bool) for one environment.
+    """(new PlannerState, navigation action int32, found trigger int32) for one environment.
 
-    The FOUND call is the reference's rule (``EpisodeConfig.found_rule = "agent"``): the goal has
-    been seen and the planned path to it is shorter than ``agent_config.found_call_distance``.
+    The found trigger is the reason the planner calls FOUND (``EpisodeConfig.found_rule =
+    "agent"``), ``NOT_CALLED`` (0) when it does not. As in the reference (ActiveCamera
+    ``common/utils.py``), it calls FOUND only for a goal already seen, and then when its planned
+    path to it is shorter than ``agent_config.found_call_distance`` (``PATH_SHORT``), when a
+    completed plan to it does not reach the agent (``PLANNING_FAILED``: the goal is cut off on
+    the built map), or after ``agent_config.found_call_collisions`` blocked moves in a row
+    (``COLLISIONS``).
+
+    Each field remembers the goal index it was planned for: once a goal is found, the next one
+    is planned afresh (the found goal's field, where the agent stands at distance 0, is dropped
+    at once).
 
     ``goal_seen``: the current goal has been visible; ``episode_start``: this is the first
     step of an episode (fields of the previous one are dropped); ``collided``: the last
@@ -199,8 +217,8 @@ def plan(
         action = geodesic.navigation_action(field, pose.position, pose.body_heading, core_config,
                                             obstacles=scene_occupancy)
         agent_cell = position_cell(pose.position, world.cell_size, field.shape)
-        calls_found = field[agent_cell[0], agent_cell[1]] < agent_config.found_call_distance
-        return planner_state, action, calls_found
+        short = field[agent_cell[0], agent_cell[1]] < agent_config.found_call_distance
+        return planner_state, action, jnp.where(short, PATH_SHORT, NOT_CALLED).astype(jnp.int32)
     if navigation not in NAVIGATION_POLICIES:
         raise ValueError(f"unknown navigation policy {navigation!r}; use one of {', '.join(NAVIGATION_POLICIES)}")
     shape = global_map.shape
@@ -212,17 +230,20 @@ def plan(
                              | (jnp.arange(shape[1])[None, :] >= scene_extent[1]))
     global_map = jnp.where(outside, jnp.uint8(2), global_map)
     known_obstacles = global_map == 2
-    free = geodesic.built_map_free(global_map, world.agent_radius, world.cell_size)
+    goal_cell = episodes.goal_cells[episode_index, goal_index]
+    goal = (jnp.arange(shape[0])[:, None] == goal_cell[0]) & (jnp.arange(shape[1])[None, :] == goal_cell[1])
+    # The goal cell stays a source even where a mapped obstacle's inflation covers it (goals lie
+    # on navigable cells of the ground truth).
+    free = geodesic.built_map_free(global_map, world.agent_radius, world.cell_size) | (goal & ~known_obstacles)
     agent_cell = position_cell(pose.position, world.cell_size, shape)
     visited = jnp.where(episode_start, False, planner_state.visited)
     visited = visited | near_position(shape, pose.position, agent_config.visited_radius, world.cell_size)
     frontiers = frontier_cells(global_map, free, agent_cell, agent_config.frontier_min_distance_cells, visited)
     # Nothing left to explore but the goal unseen: head for any unexplored navigable cell.
     frontiers = jnp.where(jnp.any(frontiers), frontiers, (global_map == 0) & ~visited & free)
-    goal_cell = episodes.goal_cells[episode_index, goal_index]
-    goal = (jnp.arange(shape[0])[:, None] == goal_cell[0]) & (jnp.arange(shape[1])[None, :] == goal_cell[1])
     sources = jnp.where(goal_seen, goal, frontiers)
-    restart = (planner_state.age >= agent_config.replan_interval) | (goal_seen != planner_state.target_is_goal)
+    target_goal = jnp.where(goal_seen, goal_index, NO_GOAL).astype(jnp.int32)
+    restart = (planner_state.age >= agent_config.replan_interval) | (target_goal != planner_state.building_goal)
     restart = restart | episode_start
     # The wavefront runs on the planning grid (the map itself at stride 1).
     stride = agent_config.planning_stride
@@ -231,7 +252,11 @@ def plan(
     building = jnp.where(restart, geodesic.initial_cells(planning_free, coarsen(sources & free, stride)),
                          planner_state.building)
     building = geodesic.relax_cells(building, planning_free, agent_config.relaxations_per_step)
-    following = jnp.where(episode_start, jnp.inf, planner_state.following)
+    # A field planned to another goal than the current one (the goal just found) is dropped: the
+    # agent would stand at distance 0 on it and call FOUND at once.
+    stale = episode_start | ((planner_state.following_goal != NO_GOAL) & (planner_state.following_goal != goal_index))
+    following = jnp.where(stale, jnp.inf, planner_state.following)
+    following_goal = jnp.where(stale, NO_GOAL, planner_state.following_goal)
     # Swap in the new field once its build is complete (the next step restarts it), or at
     # once when only the new one reaches the agent; swapping partial fields every step made
     # the agent dither between frontiers.
@@ -241,31 +266,40 @@ def plan(
     lost = ~jnp.isfinite(following[planning_cell[0], planning_cell[1]])
     swap = reaches_agent & (complete | lost)
     following = jnp.where(swap, building, following)
-    following_is_goal = jnp.where(swap, goal_seen, planner_state.following_is_goal & ~episode_start)
+    following_goal = jnp.where(swap, target_goal, following_goal)
     if stride == 1:
-        calls_found = (goal_seen & following_is_goal
-                       & (following[agent_cell[0], agent_cell[1]] * world.cell_size < agent_config.found_call_distance))
+        path_cells = following[agent_cell[0], agent_cell[1]]
         action = geodesic.navigation_action(following * world.cell_size, pose.position, pose.body_heading,
                                             core_config, obstacles=known_obstacles)
     else:
         # The follower reads a window of the map's cells around the agent (local_path_field), the
         # sources of the field it follows (the goal once seen, else the frontiers).
-        window = local_path_field(following, free, jnp.where(following_is_goal, goal, frontiers) & free, agent_cell,
-                                  stride)
+        window = local_path_field(following, free, jnp.where(following_goal == NO_GOAL, frontiers, goal) & free,
+                                  agent_cell, stride)
         origin = agent_cell - LOCAL_RADIUS
         local_position = pose.position - origin[::-1].astype(jnp.float32) * world.cell_size
-        calls_found = (goal_seen & following_is_goal
-                       & (window[LOCAL_RADIUS, LOCAL_RADIUS] * world.cell_size < agent_config.found_call_distance))
+        path_cells = window[LOCAL_RADIUS, LOCAL_RADIUS]
         action = geodesic.navigation_action(
             window * world.cell_size, local_position, pose.body_heading, core_config,
             obstacles=geodesic.centred_window(known_obstacles, agent_cell, LOCAL_RADIUS, True))
+    collisions = jnp.where(episode_start | ~collided, 0, planner_state.collisions + 1).astype(jnp.int32)
+    planning_goal = goal_seen & (following_goal == goal_index)
+    # A completed plan to the goal that reaches neither the agent's planning cell nor one beside
+    # it (the agent can stand in an inflated obstacle cell of the built map, never in a wall).
+    neighbourhood = geodesic.centred_window(building, planning_cell, 1, jnp.inf)
+    failed = goal_seen & (target_goal == goal_index) & complete & ~jnp.isfinite(neighbourhood).any()
+    found_trigger = jnp.select(
+        [planning_goal & (path_cells * world.cell_size < agent_config.found_call_distance), failed,
+         goal_seen & (collisions >= agent_config.found_call_collisions)],
+        [PATH_SHORT, PLANNING_FAILED, COLLISIONS], NOT_CALLED).astype(jnp.int32)
     new_state = PlannerState(
         following=following,
         building=building,
         age=age,
-        target_is_goal=goal_seen,
-        following_is_goal=following_is_goal,
+        building_goal=target_goal,
+        following_goal=following_goal,
+        collisions=collisions,
         bumped=bumped,
         visited=visited,
     )
-    return new_state, action, calls_found
+    return new_state, action, found_trigger

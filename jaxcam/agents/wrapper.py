@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxcam import heuristic, kinematics, spaces
-from jaxcam.agents.planners import MAPPER_OF, NAVIGATION_POLICIES, PlannerState, initial_planner_state, plan
+from jaxcam.agents.planners import MAPPER_OF, NAVIGATION_POLICIES, NOT_CALLED, PlannerState, initial_planner_state, plan
 from jaxcam.config import AgentConfig, heading_radians
 from jaxcam.env import EnvParams, EnvState, MultiON
 
@@ -25,6 +25,7 @@ class PlannerEnvState:
     planner: PlannerState
     upcoming_navigation_action: jax.Array  # int32: FORWARD, TURN_LEFT or TURN_RIGHT (FORWARD when calling FOUND)
     upcoming_found: jax.Array  # bool: the next step calls FOUND (found_rule "agent"; the body stays)
+    upcoming_found_trigger: jax.Array  # int32: why (planners.FOUND_TRIGGERS; NOT_CALLED when it does not)
 
 
 class PlannerCameraEnv:
@@ -65,28 +66,30 @@ class PlannerCameraEnv:
     def reset_to_episode(self, key: jax.Array, params: EnvParams, episode_index):
         _, env_state = self.env.reset_to_episode(key, params, episode_index)
         planner_state = initial_planner_state(env_state.global_map.shape, self.agent_config.planning_stride)
-        planner_state, upcoming, calls_found = self._plan(planner_state, env_state, params,
-                                                          episode_start=jnp.bool_(True), collided=jnp.bool_(False))
+        planner_state, upcoming, trigger = self._plan(planner_state, env_state, params,
+                                                      episode_start=jnp.bool_(True), collided=jnp.bool_(False))
         core = self.env.config.core
         result = heuristic.heuristic_direction(env_state.global_map, env_state.pose, upcoming, core,
                                                self.env.scene_extent(env_state, params))
         env_state = env_state.replace(heuristic=result, angle_to_heuristic=self.env._angle_to_heuristic(
             env_state.pose, result))
         state = PlannerEnvState(env=env_state, planner=planner_state, upcoming_navigation_action=upcoming,
-                                upcoming_found=calls_found)
+                                upcoming_found=trigger != NOT_CALLED, upcoming_found_trigger=trigger)
         return self.observation(state, params), state
 
     def step(self, key: jax.Array, state: PlannerEnvState, camera_action, params: EnvParams):
         navigation = jnp.where(state.upcoming_found, kinematics.CALL_FOUND, state.upcoming_navigation_action)
         action = jnp.stack([navigation, jnp.asarray(camera_action, jnp.int32)])
         env_state, transition = self.env.transition(key, state.env, action, params)
-        planner_state, upcoming, calls_found = self._plan(state.planner, env_state, params,
-                                                          episode_start=env_state.time == 0,
-                                                          collided=transition.collided)
+        planner_state, upcoming, trigger = self._plan(state.planner, env_state, params,
+                                                      episode_start=env_state.time == 0,
+                                                      collided=transition.collided)
         _, env_state, _, terminated, truncated, info = self.env.complete(env_state, transition, upcoming, params)
         new_state = PlannerEnvState(env=env_state, planner=planner_state, upcoming_navigation_action=upcoming,
-                                    upcoming_found=calls_found)
-        info = {**info, "navigation_action": action[0]}
+                                    upcoming_found=trigger != NOT_CALLED, upcoming_found_trigger=trigger)
+        # found_trigger: why this step's FOUND was called (planners.FOUND_TRIGGERS).
+        info = {**info, "navigation_action": action[0],
+                "found_trigger": jnp.where(state.upcoming_found, state.upcoming_found_trigger, NOT_CALLED)}
         return self.observation(new_state, params), new_state, info["camera_reward"], terminated, truncated, info
 
     def observation(self, state: PlannerEnvState, params: EnvParams) -> dict:
@@ -101,16 +104,16 @@ class PlannerCameraEnv:
         return observation
 
     def _plan(self, planner_state, env_state: EnvState, params: EnvParams, episode_start, collided):
-        """(planner state, upcoming movement action, calls FOUND): a FOUND call only under the
-        agent rule (``EpisodeConfig.found_rule``), and then the movement action is FORWARD (the
+        """(planner state, upcoming movement action, found trigger int32): a FOUND call only under
+        the agent rule (``EpisodeConfig.found_rule``), and then the movement action is FORWARD (the
         body stays; for the camera and the heuristic, no body turn is coming)."""
         goal_seen = env_state.goals_seen[env_state.goal_index]
-        planner_state, action, calls_found = plan(
+        planner_state, action, trigger = plan(
             self.navigation, planner_state, env_state.global_map, env_state.pose, env_state.episode_index,
             env_state.goal_index, goal_seen, episode_start, collided, params.episodes,
             params.scenes.occupancy[params.episodes.scene_index[env_state.episode_index]], self.env.config.core,
             self.agent_config, scene_extent=self.env.scene_extent(env_state, params),
         )
         if self.env.config.episode.found_rule == "oracle":
-            return planner_state, action, jnp.bool_(False)
-        return planner_state, jnp.where(calls_found, kinematics.FORWARD, action), calls_found
+            return planner_state, action, jnp.int32(NOT_CALLED)
+        return planner_state, jnp.where(trigger != NOT_CALLED, kinematics.FORWARD, action), trigger
