@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxcam.config import WorldConfig
-from jaxcam.evaluate import episode_set_for
+from jaxcam.evaluate import episode_set_for, found_rule_note
 from jaxcam.registry import load_scenes
 
 
@@ -88,12 +88,18 @@ def main(argv=None) -> int:
     def baseline_of(agent: str) -> str:
         return agent.split("+")[0] + "+" + arguments.baseline
 
+    names = {summary["agent"] for summary in summaries}
+    if not any(baseline_of(name) in names for name in names):
+        print(f"error: {arguments.table} has no {arguments.baseline}-camera row to measure the gains against (agents: "
+              f"{', '.join(sorted(names))}); add it with python -m experiments.planner_table --resume --agents ... or "
+              "choose another --baseline", file=sys.stderr)
+        return 2
     table = headroom_table(summaries, areas, arguments.bins, baseline_of)
     out = Path(arguments.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     header = (f"Camera gain against scene size: {first['family']}/{first['split']}, {first['num_episodes']} episodes "
               f"x seeds {first['seeds']}, bins of equal episode count by the navigable area of the episode's "
-              f"scene.\n\nCommand: `{command}`\n\n")
+              f"scene{found_rule_note(first)}.\n\nCommand: `{command}`\n\n")
     out.with_suffix(".md").write_text(header + markdown(table, f"the {arguments.baseline} camera") + "\n")
     out.with_suffix(".json").write_text(json.dumps({"command": command, **table}, indent=1))
     print(markdown(table, f"the {arguments.baseline} camera"))

@@ -125,7 +125,9 @@ class MapConfig:
     local_map_size: int = 61  # cells of the local map in front of the camera (paper)
     crop_size: int = 125  # cells of the egocentric crop around the agent (paper, ref)
     network_crop_size: int = 50  # the crop resized for the networks (ref)
-    crop_pooling: str = "max"  # one of CROP_POOLINGS: area max (thin walls survive) or nearest (ours)
+    crop_pooling: str = "nearest"  # one of CROP_POOLINGS: the cell under each sample, so an unexplored cell
+    # stays unexplored (ref: cv2.INTER_NEAREST, core/env.py), or "max" over each sample's 3 x 3 cells (thin walls
+    # survive, but unexplored cells beside free ones read as free; ours before)
     anticipation_growth_cells: int = 3  # `anticipated` mapper growth beyond the visible (ours)
     noise_false_negative: float = 0.15  # `noisy`: share of anticipated obstacle cells dropped (ours)
     noise_false_positive: float = 0.05  # `noisy`: share of anticipated free cells made obstacles (ours)

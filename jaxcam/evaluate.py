@@ -133,13 +133,17 @@ def agent_step(wrapped: PlannerCameraEnv, camera: CameraPolicy, params, camera_p
     return observation, state, camera_state, reward, terminated, truncated, info
 
 
+FALSE_FOUND_METRICS = tuple("false_found_" + name.replace(" ", "_") for name in FOUND_TRIGGERS[1:])
+FALSE_FOUND_LABELS = ("path", "plan failed", "collisions")
+
+
 def found_call_metrics(wrapped) -> tuple[str, ...]:
     """Under the agent's own FOUND (``EpisodeConfig.found_rule = "agent"``), the per-episode
     metrics "an episode ended by a false FOUND of this trigger" (``planners.FOUND_TRIGGERS``), so
     that a table says why the agent rule fails episodes; none under the oracle rule."""
     if not isinstance(wrapped, PlannerCameraEnv) or wrapped.config.episode.found_rule != "agent":
         return ()
-    return tuple("false_found_" + name.replace(" ", "_") for name in FOUND_TRIGGERS[1:])
+    return FALSE_FOUND_METRICS
 
 
 def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
@@ -333,6 +337,10 @@ def markdown_table(summaries, device_column: bool = False) -> str:
     settings = any("embodiment" in s for s in summaries)  # rows of another embodiment or with noise
     if settings:
         lines = [lines[0] + " setting | camera energy (J) |", lines[1] + "---|---|"]
+    # Under the agent's own FOUND: the share of episodes a false FOUND ended, by its trigger.
+    false_found = [name for name in FALSE_FOUND_METRICS if any(name in s for s in summaries)]
+    if false_found:
+        lines = [lines[0] + " false FOUND: " + " / ".join(FALSE_FOUND_LABELS) + " (%) |", lines[1] + "---|"]
     if device_column:
         lines = [lines[0] + " device |", lines[1] + "---|"]
     for s in summaries:
@@ -343,6 +351,8 @@ def markdown_table(summaries, device_column: bool = False) -> str:
         if settings:
             cells.append(condition(s))
             cells.append(f"{s['camera_energy']:.2f} ± {s['camera_energy_std']:.2f}" if "camera_energy" in s else "-")
+        if false_found:
+            cells.append(" / ".join(f"{100 * s[name]:.1f}" if name in s else "-" for name in FALSE_FOUND_METRICS))
         if device_column:
             cells.append(s.get("device", "-"))
         lines.append(f"| {s['agent']} | " + " | ".join(cells) + " |")
@@ -350,10 +360,11 @@ def markdown_table(summaries, device_column: bool = False) -> str:
 
 
 def found_rule_note(summary: dict) -> str:
-    """'' for the paper's oracle FOUND; a note for the reference's agent-called FOUND."""
+    """Which rule called FOUND in a table (every table says it; ``EpisodeConfig.found_rule``)."""
     if summary.get("found_rule", "oracle") == "oracle":
-        return ""
-    return "; FOUND called by the agent (reference rule: path under 0.4 m, a call beyond 1.5 m fails)"
+        return "; FOUND by the oracle rule (fires within 1.5 m of the goal, the paper's text)"
+    return ("; FOUND by the agent rule (the planner calls it: path under 0.4 m, planning failed or 5 collisions in "
+            "a row; a call beyond 1.5 m fails the episode; the reference code)")
 
 
 def write_results(summaries, out: Path, command: str) -> None:

@@ -401,4 +401,4 @@ def test_cli_scores_an_agent_and_writes_tables(tmp_path, capsys):
     code = evaluate.main(["--agents", "oracle+fixed", "--family", "transfer", "--num-goals", "1", "--num-episodes",
                           "4", "--seeds", "0", "--steps", "120", "--out", str(out), "--no-progress",
                           "--found-rule", "agent"])
-    assert code == 0 and "called by the agent" in out.with_suffix(".md").read_text()
+    assert code == 0 and "FOUND by the agent rule" in out.with_suffix(".md").read_text()

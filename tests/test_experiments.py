@@ -83,6 +83,19 @@ def test_headroom_bins_episodes_by_area_and_measures_gains():
     assert rows[("occant+fixed", 1)]["spl_gain"] == pytest.approx(0.0)
 
 
+def test_headroom_refuses_a_table_without_its_baseline(tmp_path, capsys):
+    from experiments import headroom
+
+    table = tmp_path / "table.json"
+    row = {"agent": "occant+heuristic", "family": "houseexpo", "split": "test", "num_goals": 3, "num_episodes": 4,
+           "seeds": [0], "per_episode": {"spl": [0.5] * 4, "success": [1] * 4}}
+    table.write_text(json.dumps({"results": [row]}))
+    assert headroom.main(["--table", str(table), "--out", str(tmp_path / "headroom")]) == 2
+    error = capsys.readouterr().err
+    assert "no fixed-camera row" in error and "\n" not in error.strip()
+    assert not (tmp_path / "headroom.md").exists()
+
+
 def test_robustness_settings_and_a_missing_checkpoint(tmp_path, capsys):
     import argparse
 

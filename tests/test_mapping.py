@@ -545,6 +545,21 @@ def test_network_crop_matches_the_resized_crop(heading):
             assert (got == 2).sum() >= 0.7 * (expected == 2).sum()
 
 
+def test_the_network_crop_keeps_unexplored_cells_unexplored_by_default():
+    """The reference resizes the crop with nearest-neighbour sampling: columns of unexplored
+    cells between free ones stay unexplored (about half the crop), where the max pooling shows
+    them as free."""
+    global_map = np.ones((200, 200), np.uint8)
+    global_map[:, ::2] = 0
+    position = jnp.asarray(np.array([100.5, 100.5]) * CELL, jnp.float32)
+    assert CONFIG.map.crop_pooling == "nearest"
+    crop = np.asarray(mapping.network_crop(jnp.asarray(global_map), position, 0, CONFIG))
+    assert 0.3 < (crop == 0).mean() < 0.7
+    pooled = np.asarray(mapping.network_crop(jnp.asarray(global_map), position, 0,
+                                             CONFIG.replace(map=MapConfig(crop_pooling="max"))))
+    assert (pooled == 0).mean() < 0.05
+
+
 # ---------------------------------------------------------------- jit and vmap
 
 
