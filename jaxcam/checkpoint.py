@@ -7,7 +7,11 @@ A run directory (``python -m jaxcam.train --out DIR``) holds:
   optimiser, every env's state, the random key), so a resume continues exactly where the run
   stopped; written to a temporary name and renamed, so a crash never leaves half a file;
 - ``policy.npz``: the camera network's weights alone, what ``python -m jaxcam.evaluate
-  --checkpoint DIR`` loads.
+  --checkpoint DIR`` loads (refused if any weight is NaN or infinite: ``count_non_finite``).
+
+A checkpoint may carry attachments beside the tree's leaves (``save_tree(..., attachments=)``:
+bytes by name; the training keeps its copy of the metrics journal there, so that the two are
+written by one rename and always agree).
 
 Arrays are stored as numbered leaves of a pytree whose structure comes from a template the
 reader builds from the same config; shapes and dtypes are checked leaf by leaf, so a file of
@@ -38,19 +42,55 @@ def _to_numpy(leaf) -> np.ndarray:
 
 
 def _write_atomically(path: Path, write) -> None:
+    """Write ``path`` through a temporary file renamed over it: a reader, a kill or a full disk sees the
+    old file or the new one, never half of one (the temporary file goes again if the write fails)."""
     temporary = path.with_name(path.name + ".partial")
-    with open(temporary, "wb") as handle:
-        write(handle)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(temporary, path)
+    try:
+        with open(temporary, "wb") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except BaseException as error:
+        temporary.unlink(missing_ok=True)
+        if isinstance(error, OSError) and error.filename is None:  # a failed write() names no file: name it
+            raise OSError(error.errno, error.strerror, str(path)) from error
+        raise
 
 
-def save_tree(path, tree) -> None:
-    """Write the leaves of ``tree`` (arrays) to ``path`` (.npz), atomically."""
+LEAF_PREFIX = "arr_"  # np.savez's names of positional arrays: the tree's leaves, in order
+
+
+def save_tree(path, tree, attachments: dict[str, bytes] | None = None) -> None:
+    """Write the leaves of ``tree`` (arrays) to ``path`` (.npz), atomically, with ``attachments``
+    (name -> bytes, names not starting with "arr_") beside them."""
     path = Path(path)
     leaves = [_to_numpy(leaf) for leaf in jax.tree_util.tree_leaves(tree)]
-    _write_atomically(path, lambda handle: np.savez(handle, *leaves))
+    extra = {name: np.frombuffer(data, np.uint8) for name, data in (attachments or {}).items()}
+    assert not any(name.startswith(LEAF_PREFIX) for name in extra), extra.keys()
+    _write_atomically(path, lambda handle: np.savez(handle, *leaves, **extra))
+
+
+def load_attachment(path, name: str) -> bytes | None:
+    """The attachment ``name`` of the checkpoint at ``path`` (None if it has none: older checkpoints);
+    ValueError if the file is damaged."""
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            return archive[name].tobytes() if name in archive.files else None
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as error:
+        raise ValueError(f"the checkpoint {path} is damaged or truncated ({type(error).__name__}: {error}); "
+                         "delete it to start over, or restore a good copy") from None
+
+
+def count_non_finite(tree) -> tuple[int, int]:
+    """(values that are NaN or infinite, all values) over the floating-point leaves of ``tree``."""
+    bad = total = 0
+    for leaf in jax.tree_util.tree_leaves(tree):
+        values = _to_numpy(leaf)
+        if np.issubdtype(values.dtype, np.inexact):
+            bad += int(values.size - np.count_nonzero(np.isfinite(values)))
+            total += values.size
+    return bad, total
 
 
 def load_tree(path, template):
@@ -66,7 +106,8 @@ def load_tree(path, template):
     template_leaves, treedef = jax.tree_util.tree_flatten(template)
     try:
         with np.load(path, allow_pickle=False) as archive:
-            leaves = [archive[f"arr_{index}"] for index in range(len(archive.files))]
+            count = sum(name.startswith(LEAF_PREFIX) for name in archive.files)
+            leaves = [archive[f"{LEAF_PREFIX}{index}"] for index in range(count)]
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as error:
         raise ValueError(f"the checkpoint {path} is damaged or truncated ({type(error).__name__}: {error}); "
                          "delete it to start over, or restore a good copy") from None

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import buckets, distributed
+from jaxcam import buckets, checkpoint, distributed
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
     CAMERA_POLICIES,
@@ -375,9 +375,10 @@ def write_results(summaries, out: Path, command: str) -> None:
     header = (f"{first['family']}/{first['split']}, {first['num_goals']}-ON, {first['num_episodes']} episodes "
               f"(set {first['episode_set']}) x seeds {first['seeds']}, {first['num_steps']} steps; "
               f"{where}{found_rule_note(first)}.\n\nCommand: `{command}`\n\n")
-    out.with_suffix(".md").write_text(header + markdown_table(summaries, device_column=where.startswith("devices"))
-                                      + "\n")
-    out.with_suffix(".json").write_text(json.dumps({"command": command, "results": summaries}, indent=1))
+    table = header + markdown_table(summaries, device_column=where.startswith("devices")) + "\n"
+    # Each file whole or not at all (a full disk or a kill mid-write leaves the old one), as in a run directory.
+    checkpoint.write_text(out.with_suffix(".md"), table)
+    checkpoint.write_text(out.with_suffix(".json"), json.dumps({"command": command, "results": summaries}, indent=1))
 
 
 def parse_arguments(argv=None):

@@ -194,9 +194,13 @@ def curves_figure(summaries, path=None):
 def _read_metrics(run_dir: Path) -> tuple[list[dict], list[dict]]:
     import json
 
+    path = Path(run_dir) / "metrics.jsonl"
     updates, evaluations = [], []
-    for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines():
-        record = json.loads(line)
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise ValueError(f"line {number} of {path} is damaged ({error})") from None
         (evaluations if "eval" in record else updates).append(record)
     return updates, evaluations
 
