@@ -23,6 +23,19 @@ def _require(condition: bool, message: str) -> None:
         raise ValueError(message)
 
 
+# ``jax.random.PRNGKey`` takes a 32-bit unsigned seed: a negative one wraps around (-1 is the key of
+# 4294967295) and a larger one does not fit, so a seed outside this range is a user error, not a key.
+LARGEST_SEED = 2**32 - 1
+
+
+def require_seeds(seeds, option: str) -> None:
+    """ValueError naming ``option`` unless every seed of ``seeds`` is a whole number in [0, 2^32 - 1]."""
+    for seed in seeds:
+        _require(not isinstance(seed, bool) and isinstance(seed, int) and 0 <= seed <= LARGEST_SEED,
+                 f"{option} must be whole numbers from 0 to {LARGEST_SEED} (32-bit random-key seeds; a negative "
+                 f"one would wrap around to another seed's key), got {seed!r}")
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     """The grid world and the agent's kinematics (paper Sec. 4.1, implementation details)."""

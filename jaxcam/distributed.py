@@ -49,9 +49,9 @@ def check_divisible(count: int, mesh: Mesh, what: str) -> None:
                          f"the same share; use {max(devices, count // devices * devices)}")
 
 
-def shard_batch(tree, mesh: Mesh):
-    """Every array leaf of ``tree`` split along its leading (batch) axis over the mesh."""
-    split = NamedSharding(mesh, PartitionSpec(AXIS))
+def shard_batch(tree, mesh: Mesh, axis: int = 0):
+    """Every array leaf of ``tree`` split along its batch axis ``axis`` (default: the leading one) over the mesh."""
+    split = NamedSharding(mesh, PartitionSpec(*[None] * axis, AXIS))
     return jax.tree_util.tree_map(lambda leaf: jax.device_put(leaf, split) if hasattr(leaf, "shape") else leaf, tree)
 
 
@@ -62,13 +62,18 @@ def replicate(tree, mesh: Mesh):
                                   tree)
 
 
-def shard_runner_state(runner_state, mesh: Mesh):
-    """PPO's runner state on the mesh: the per-env parts split, weights and optimiser replicated."""
+def shard_runner_state(runner_state, mesh: Mesh, seed_axis: bool = False):
+    """PPO's runner state on the mesh: the per-env parts split, weights and optimiser replicated.
+    ``seed_axis``: every leaf has a leading seed axis (``ppo.Trainer.pure_init_seeds``), the envs come second."""
+    env_axis = 1 if seed_axis else 0
+
+    def split(tree):
+        return shard_batch(tree, mesh, env_axis)
+
     return runner_state.replace(
         params=replicate(runner_state.params, mesh), opt_state=replicate(runner_state.opt_state, mesh),
         key=replicate(runner_state.key, mesh), update_index=replicate(runner_state.update_index, mesh),
-        env_state=shard_batch(runner_state.env_state, mesh), observation=shard_batch(runner_state.observation, mesh),
-        hidden=shard_batch(runner_state.hidden, mesh), episode_start=shard_batch(runner_state.episode_start, mesh),
-        episode_return=shard_batch(runner_state.episode_return, mesh),
-        episode_length=shard_batch(runner_state.episode_length, mesh),
+        env_state=split(runner_state.env_state), observation=split(runner_state.observation),
+        hidden=split(runner_state.hidden), episode_start=split(runner_state.episode_start),
+        episode_return=split(runner_state.episode_return), episode_length=split(runner_state.episode_length),
     )

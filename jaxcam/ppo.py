@@ -131,11 +131,21 @@ class PPOConfig:
                              f"constant) or None (decay to 0 at the end of the run), got {decay!r}")
 
         def check(name: str, ok, requirement: str) -> None:
+            # Checked in float32, the dtype the trainer computes with: 1e39 is a finite Python float
+            # but inf in float32 (it would train to NaN weights), and 1e-46 is 0 there.
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.number) or not math.isfinite(value):
                 raise ValueError(f"PPOConfig.{name} must be a finite number, got {value!r}")
+            with np.errstate(over="ignore", under="ignore"):
+                used = np.float32(value)
+            if not np.isfinite(used):
+                raise ValueError(f"PPOConfig.{name} = {value!r} overflows float32, the dtype training uses (largest "
+                                 f"{float(np.finfo(np.float32).max):.3g}); it must be {requirement}")
             if not ok(value):
                 raise ValueError(f"PPOConfig.{name} must be {requirement}, got {value!r}")
+            if not ok(float(used)):
+                raise ValueError(f"PPOConfig.{name} must be {requirement} in float32, the dtype training uses: "
+                                 f"{value!r} is {float(used)!r} there")
 
         check("learning_rate", lambda v: v > 0, "positive")
         check("gamma", lambda v: 0 < v <= 1, "in (0, 1]")
@@ -738,6 +748,26 @@ class Trainer:
         runner_state = runner_state.replace(params=params, opt_state=opt_state, key=key,
                                             update_index=update_index + 1)
         return runner_state, metrics
+
+
+def seed_slice(tree, index: int):
+    """Seed ``index`` of a pytree with a leading seed axis (arrays or ``jax.ShapeDtypeStruct``s)."""
+    return jax.tree_util.tree_map(lambda leaf: _abstract(leaf, leaf.shape[1:]) if _is_abstract(leaf)
+                                  else leaf[index], tree)
+
+
+def add_seed_axis(tree):
+    """``tree`` as the only seed of a pytree with a leading seed axis (arrays or ``jax.ShapeDtypeStruct``s)."""
+    return jax.tree_util.tree_map(lambda leaf: _abstract(leaf, (1, *leaf.shape)) if _is_abstract(leaf)
+                                  else jnp.expand_dims(leaf, 0), tree)
+
+
+def _is_abstract(leaf) -> bool:
+    return isinstance(leaf, jax.ShapeDtypeStruct)
+
+
+def _abstract(leaf: jax.ShapeDtypeStruct, shape) -> jax.ShapeDtypeStruct:
+    return jax.ShapeDtypeStruct(shape, leaf.dtype)
 
 
 def make_trainer(config: PPOConfig, env, env_params, network, info_keys: tuple[str, ...] = (),
