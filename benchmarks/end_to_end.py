@@ -31,8 +31,8 @@ import jax.numpy as jnp
 from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled, time_training_chunks
 from jaxcam import sensors
 from jaxcam.episodes import cell_centres
-from jaxcam.ppo import PPOConfig
-from jaxcam.train import TrainConfig, build, initial_runner_state
+from jaxcam.ppo import PPOConfig, seed_slice
+from jaxcam.training import TrainConfig, build, initial_runner_state
 
 COLUMNS = ["benchmark", "variant", "num_envs", "grid", "image", "steps_per_second", "us_per_env_step",
            "compile_seconds", "rollout_share", "env_share", "render_share", "network_share", "learning_share",
@@ -56,6 +56,7 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int) -> 
     runner_state = initial_runner_state(setup, config)
     runner_state, compile_seconds, update_seconds = time_training_chunks(setup.run_chunk, runner_state,
                                                                          updates_per_chunk, repeats)
+    runner_state = seed_slice(runner_state, 0)  # one seed's state (seed axis first) for the parts timed alone
     step_seconds = update_seconds / config.ppo.num_steps  # per rollout step of all envs
 
     _, rollout_seconds = time_compiled(trainer.collect, (runner_state,), minimum_seconds=0.5, minimum_calls=2)

@@ -181,7 +181,7 @@ def _format(value) -> str:
 
 def time_training_chunks(run_chunk, runner_state, updates_per_chunk: int, repeats: int):
     """(runner state, compile seconds, seconds per update) of a trainer's compiled chunk
-    (``jaxcam.train.chunk_runner``): the first call compiles, the next ``repeats`` are timed."""
+    (``jaxcam.training.setup.chunk_runner``): the first call compiles, the next ``repeats`` are timed."""
     block(runner_state)
     start = time.perf_counter()
     runner_state, _ = run_chunk(runner_state, updates_per_chunk)

@@ -31,8 +31,8 @@ from pathlib import Path
 import jax
 
 from benchmarks.harness import ResultWriter, block, keeping_rows
-from jaxcam.ppo import PPOConfig
-from jaxcam.train import TrainConfig, build, initial_runner_state
+from jaxcam.ppo import PPOConfig, seed_slice
+from jaxcam.training import TrainConfig, build, initial_runner_state
 
 COLUMNS = ["benchmark", "variant", "rank", "operation", "source", "milliseconds", "share"]
 CONTROL_FLOW = ("while", "conditional", "call", "command_buffer")  # time of their bodies, counted there
@@ -112,8 +112,11 @@ def operation_times(trace_directory: Path) -> collections.Counter:
 def profile(config: TrainConfig):
     """(operation times in microseconds, {operation: (op_name, source)}) of one traced update."""
     setup = build(config)
-    runner_state = initial_runner_state(setup, config)
-    # The update jitted alone (not the chunk's scan): the trace and the HLO text name the same program.
+    runner_state = initial_runner_state(setup, config)  # seed axis first
+    # The update jitted alone (not the chunk's scan): the trace and the HLO text name the same program,
+    # the one training runs (one seed unbatched: jaxcam.training.setup.one_seed_program).
+    if config.num_seeds == 1:
+        runner_state = seed_slice(runner_state, 0)
     update = jax.jit(setup.trainer.pure_update if config.num_seeds == 1 else setup.trainer.pure_update_seeds)
     runner_state, _ = update(runner_state, setup.env_params)  # compiles
     block(runner_state)

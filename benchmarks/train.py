@@ -29,9 +29,9 @@ import argparse
 import dataclasses
 
 from benchmarks.harness import ResultWriter, device_memory_bytes, keeping_rows, time_compiled, time_training_chunks
-from jaxcam import distributed, geodesic
-from jaxcam.ppo import PPOConfig, make_trainer
-from jaxcam.train import INFO_KEYS, TrainConfig, build, chunk_runner, initial_runner_state
+from jaxcam import geodesic
+from jaxcam.ppo import PPOConfig, make_trainer, seed_slice
+from jaxcam.training import INFO_KEYS, TrainConfig, build, chunk_runner, initial_runner_state, place
 
 COLUMNS = ["benchmark", "variant", "num_envs", "devices", "grid", "steps_per_second", "us_per_env_step",
            "compile_seconds", "rollout_share", "scaling_efficiency", "num_seeds", "seed_cost", "num_buckets",
@@ -55,15 +55,14 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
     """Measure one config; (frames/s, seconds per update)."""
     setup = with_epochs(build(config), unroll_epochs)
     trainer = setup.trainer
-    runner_state = initial_runner_state(setup, config)
+    runner_state = place(setup, initial_runner_state(setup, config))  # seed axis first
     devices = setup.mesh.devices.size
-    if devices > 1:
-        runner_state = distributed.shard_runner_state(runner_state, setup.mesh)
     runner_state, compile_seconds, seconds = time_training_chunks(setup.run_chunk, runner_state, updates_per_chunk,
                                                                   repeats)
     rollout_seconds = 0.0
     if devices == 1 and config.num_seeds == 1:  # the rollout alone, to split the update's time (not sharded)
-        _, rollout_seconds = time_compiled(trainer.collect, (runner_state,), minimum_seconds=0.5, minimum_calls=2)
+        _, rollout_seconds = time_compiled(trainer.collect, (seed_slice(runner_state, 0),), minimum_seconds=0.5,
+                                           minimum_calls=2)
     rate = trainer.config.batch_size * config.num_seeds / seconds
     memory = device_memory_bytes()
     banks = setup.env_params if isinstance(setup.env_params, tuple) else (setup.env_params,)

@@ -17,13 +17,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxcam import buckets, registry
-from jaxcam import train as train_module
 from jaxcam.agents import Agent
 from jaxcam.config import AgentConfig, CoreConfig, EpisodeConfig, MapConfig, WorldConfig
 from jaxcam.env import EnvConfig
 from jaxcam.episodes import sample_episodes
 from jaxcam.evaluate import Evaluator
-from jaxcam.train import TrainConfig, train
+from jaxcam.training import TrainConfig, evaluation, train
+from jaxcam.training.setup import policy_template
 
 NUM_SCENES = 2
 
@@ -141,6 +141,6 @@ def test_a_short_training_run_on_the_bucketed_bank_has_finite_metrics(tmp_path):
 def test_the_evaluations_of_a_training_run_sweep_in_its_buckets(episode_set):
     config = TrainConfig.flat(family="houseexpo", split="test", num_scenes=NUM_SCENES, num_buckets=2, num_envs=4,
                               hidden_size=16, map_channels=(8, 8, 8), map_features=32, progress=False).validate()
-    evaluator = train_module._final_evaluator(config, config.parsed_agent, train_module.policy_template(config),
-                                              None, "houseexpo", episode_set)
+    evaluator = evaluation.final_evaluator(config, config.parsed_agent, policy_template(config), None, "houseexpo",
+                                           episode_set)
     assert [p.scenes.shape for p in evaluator.bucket_params] == [(88, 88), (176, 88)]

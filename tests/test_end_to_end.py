@@ -260,7 +260,7 @@ def test_agent_names_of_the_end_to_end_family():
 
 
 def test_a_too_small_image_is_refused_by_name():
-    from jaxcam.train import TrainConfig
+    from jaxcam.training import TrainConfig
 
     with pytest.raises(ValueError, match="--image-size 20 is too small.*at least 36"):
         TrainConfig.flat(agent="ddppo+fixed", image_size=20).validate()
@@ -270,7 +270,7 @@ def test_a_too_small_image_is_refused_by_name():
 def test_a_trained_end_to_end_policy_loads_by_its_family(tmp_path, capsys):
     from jaxcam import evaluate
     from jaxcam.agents.learned import learned_network, load_policy
-    from jaxcam.train import RunDirectory, TrainConfig
+    from jaxcam.training import RunDirectory, TrainConfig
 
     config = TrainConfig.flat(agent="multion+separated", out=str(tmp_path), image_size=IMAGE, rgbd_channels=(4, 4, 4),
                               rgbd_features=8, hidden_size=6, map_channels=(2, 2, 2), map_features=8,

@@ -143,7 +143,7 @@ def test_bucket_curve_tells_seed_noise_from_a_shift(tmp_path):
 def test_the_training_runs_files_parse():
     import shlex
 
-    from jaxcam.train import parse_arguments
+    from jaxcam.training import parse_arguments
 
     for runs_file in ("experiments/expo_runs.txt", "experiments/end_to_end_runs.txt"):
         for line in open(runs_file):

@@ -1,6 +1,7 @@
-"""``python -m jaxcam.train``: exact resume, config mismatch, damaged files, NaN stop, Ctrl-C, CLI errors,
-run directories that are never overwritten unasked, finished runs, a SIGKILL fault test, and
-``python -m jaxcam.evaluate`` loading the trained camera."""
+"""``python -m jaxcam.train`` (``jaxcam.training``): exact resume, config mismatch, damaged files, NaN stop,
+Ctrl-C, CLI errors, run directories that are never overwritten unasked, finished runs, a SIGKILL fault
+test, and ``python -m jaxcam.evaluate`` loading the trained camera. The run directory's other guarantees
+(lock, torn records, SIGTERM, a full disk, non-finite weights) are in tests/test_run_directory.py."""
 
 import dataclasses
 import json
@@ -13,16 +14,18 @@ import sys
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
 import jaxcam
 from jaxcam import checkpoint, evaluate
-from jaxcam import train as train_module
+from jaxcam import train as entry_point
 from jaxcam.agents.networks import ExpoConfig
 from jaxcam.config import AgentConfig
 from jaxcam.ppo import PPOConfig
-from jaxcam.train import RunDirectory, TrainConfig, TrainingFailed, train
+from jaxcam.training import RunDirectory, TrainConfig, TrainingFailed, build, evaluation, loop, signals, train
+from jaxcam.training import config as config_module
 
 # 4 envs x 8 steps = 32 frames per update; 4 updates; chunks (and checkpoints) of 2 updates; a small map
 # encoder (8-channel convs, FC 32) keeps compilation short on the CPU.
@@ -61,7 +64,7 @@ def no_build(monkeypatch):
     def build(config):
         raise AssertionError("train built the env and trainer; the run directory should have decided first")
 
-    monkeypatch.setattr(train_module, "build", build)
+    monkeypatch.setattr(loop, "build", build)
 
 
 def _policy(run_dir):
@@ -86,6 +89,21 @@ def test_a_run_writes_what_it_promises(straight_run):
         assert (out / name).exists(), name
     saved = json.loads((out / "config.json").read_text())
     assert saved["train"]["agent"] == "occant+expo" and saved["network"]["hidden_size"] == 16
+
+
+def test_one_seed_trains_bit_for_bit_as_the_bare_ppo_update(straight_run):
+    """The training stack adds nothing to a one-seed run's numbers: its weights are those of
+    ``Trainer.init`` and four jitted ``Trainer.pure_update`` calls, bit for bit. (The runner state
+    carries a seed axis of one, taken off outside the compiled update: ``vmap`` over it, or a reshape
+    inside the update's program, moves the weights in their last bits.)"""
+    straight, _ = straight_run
+    setup = build(_config(straight))
+    state = setup.trainer.init(jax.random.PRNGKey(0))
+    update = jax.jit(setup.trainer.pure_update)
+    for _ in range(4):
+        state, _ = update(state, setup.env_params)
+    for trained, bare in zip(_policy(straight), jax.tree_util.tree_leaves(state.params), strict=True):
+        np.testing.assert_array_equal(trained, np.asarray(bare))
 
 
 def test_resume_after_ctrl_c_continues_exactly(straight_run, tmp_path):
@@ -129,7 +147,7 @@ def _copy_without_checkpoint(straight, target):
 def test_a_run_without_a_checkpoint_is_not_overwritten(straight_run, tmp_path, no_build, capsys):
     straight, _ = straight_run
     before = _copy_without_checkpoint(straight, tmp_path / "run")
-    assert train_module.main(_arguments(tmp_path / "run")) == 2
+    assert entry_point.main(_arguments(tmp_path / "run")) == 2
     error = capsys.readouterr().err.strip()
     assert error.startswith("error: ") and "\n" not in error
     assert "no checkpoint.npz to resume from; pass --overwrite" in error
@@ -140,7 +158,7 @@ def test_a_committed_run_directory_is_not_overwritten(tmp_path, no_build, capsys
     shipped = Path(jaxcam.__file__).parents[1] / "experiments" / "results" / "runs" / "expo-occant"
     shutil.copytree(shipped, tmp_path / "expo-occant")
     before = sorted(path.name for path in (tmp_path / "expo-occant").iterdir())
-    assert train_module.main(["--out", str(tmp_path / "expo-occant"), "--no-progress"]) == 2
+    assert entry_point.main(["--out", str(tmp_path / "expo-occant"), "--no-progress"]) == 2
     assert "no checkpoint.npz to resume from" in capsys.readouterr().err
     assert sorted(path.name for path in (tmp_path / "expo-occant").iterdir()) == before
 
@@ -183,9 +201,9 @@ def test_a_log_longer_than_a_first_checkpoint_without_one_is_not_restarted(strai
 
 def test_out_naming_a_file_is_refused_at_once(tmp_path, no_build, capsys):
     (tmp_path / "file").write_text("")
-    assert train_module.main(_arguments(tmp_path / "file")) == 2
+    assert entry_point.main(_arguments(tmp_path / "file")) == 2
     assert "is a file, not a directory" in capsys.readouterr().err
-    assert train_module.main(_arguments(tmp_path / "file" / "run")) == 2
+    assert entry_point.main(_arguments(tmp_path / "file" / "run")) == 2
     assert "which is a file" in capsys.readouterr().err
 
 
@@ -194,7 +212,7 @@ def test_a_finished_run_reruns_to_run_complete(straight_run, tmp_path, no_build,
     shutil.copytree(straight, tmp_path / "run")
     before = {path.name: path.read_bytes() for path in (tmp_path / "run").iterdir() if path.is_file()}
     start = time.perf_counter()
-    assert train_module.main(_arguments(tmp_path / "run")) == 0
+    assert entry_point.main(_arguments(tmp_path / "run")) == 0
     assert time.perf_counter() - start < 5
     assert capsys.readouterr().out.strip() == f"run complete: 128 frames, see {tmp_path / 'run'}"
     assert {path.name: path.read_bytes() for path in (tmp_path / "run").iterdir() if path.is_file()} == before
@@ -213,15 +231,15 @@ def test_a_finished_run_without_its_final_tables_only_evaluates(straight_run, tm
         (Path(config.out) / f"final_{family}.json").write_text(json.dumps({"results": [result]}))
         return {}
 
-    monkeypatch.setattr(train_module, "_final_family", final_family)
+    monkeypatch.setattr(evaluation, "final_family", final_family)
     arguments = _arguments(tmp_path / "run", final_eval=True, final_eval_families=("transfer",))
-    assert train_module.main(arguments) == 0
+    assert entry_point.main(arguments) == 0
     captured = capsys.readouterr()
     assert evaluated == [("transfer", 2)]  # 128 frames: the smallest default, 2 episodes
     assert "final evaluation: 2 episodes x 5 seeds x 1 family" in captured.err
     assert "run complete: 128 frames; final evaluation written" in captured.out
-    assert train_module.main(arguments) == 0 and evaluated == [("transfer", 2)]  # the table is there now
-    assert train_module.main(arguments + ["--final-eval-seeds", "0"]) == 0  # another size: evaluated again
+    assert entry_point.main(arguments) == 0 and evaluated == [("transfer", 2)]  # the table is there now
+    assert entry_point.main(arguments + ["--final-eval-seeds", "0"]) == 0  # another size: evaluated again
     assert evaluated == [("transfer", 2), ("transfer", 2)]
 
 
@@ -230,7 +248,7 @@ def test_the_default_final_evaluation_scales_with_the_run():
     assert TrainConfig.flat(total_frames=4096, num_envs=8).final_episodes() == 2
     assert TrainConfig.flat(total_frames=100_000).final_episodes() == 50
     assert TrainConfig.flat(total_frames=4096, final_eval_episodes=500).final_episodes() == 500
-    line = train_module.describe_final_evaluation({"houseexpo": 2, "transfer": 2}, (0, 1, 2, 3, 4), 1000.0)
+    line = evaluation.describe_final_evaluation({"houseexpo": 2, "transfer": 2}, (0, 1, 2, 3, 4), 1000.0)
     assert line.startswith("final evaluation: 2 episodes x 5 seeds x 2 families")
     assert "20 episodes of up to 500 steps, about 0.2 min" in line
     with pytest.raises(ValueError, match="--final-eval-episodes must be >= 1"):
@@ -241,7 +259,7 @@ def test_metrics_of_a_chunk_reach_the_disk_before_its_checkpoint(straight_run, m
     """A Ctrl-C that lands after a chunk ran but before its records were written (here: while they
     are read back) must not leave a checkpoint past the last written record."""
     straight, _ = straight_run
-    original, calls = train_module._records, []
+    original, calls = loop.chunk_records, []
 
     def interrupted(*arguments):
         calls.append(1)
@@ -249,13 +267,13 @@ def test_metrics_of_a_chunk_reach_the_disk_before_its_checkpoint(straight_run, m
             raise KeyboardInterrupt
         return original(*arguments)
 
-    monkeypatch.setattr(train_module, "_records", interrupted)
+    monkeypatch.setattr(loop, "chunk_records", interrupted)
     config = _config(tmp_path / "run")
     with pytest.raises(KeyboardInterrupt):
         train(config)
     saved = json.loads((tmp_path / "run" / checkpoint.CHECKPOINT_INFO).read_text())["update_index"]
     assert [r["update"] for r in _updates(tmp_path / "run")] == list(range(1, saved + 1))
-    monkeypatch.setattr(train_module, "_records", original)
+    monkeypatch.setattr(loop, "chunk_records", original)
     train(config)
     assert [r["update"] for r in _updates(tmp_path / "run")] == [1, 2, 3, 4]
     for resumed, reference in zip(_policy(tmp_path / "run"), _policy(straight), strict=True):
@@ -269,7 +287,7 @@ def test_a_ctrl_c_while_the_files_are_written_waits_for_them():
     try:
         finished = []
         with pytest.raises(KeyboardInterrupt):
-            with train_module._interrupts_held():
+            with signals.interrupts_held():
                 os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(0.05)
                 finished.append(True)
@@ -279,26 +297,28 @@ def test_a_ctrl_c_while_the_files_are_written_waits_for_them():
         signal.signal(signal.SIGINT, inherited)
 
 
-def test_truncating_the_log_drops_a_line_a_kill_cut_short(tmp_path):
+def test_repairing_the_log_drops_a_line_a_kill_cut_short(tmp_path):
     lines = [json.dumps({"update": update, "frames": 32 * update}) for update in (1, 2, 3)]
     (tmp_path / "metrics.jsonl").write_text("\n".join(lines) + "\n" + lines[2][:9])
-    RunDirectory(tmp_path).truncate_log(2)
+    checkpoint.save_tree(tmp_path / "checkpoint.npz", [np.zeros(1)])  # as checkpoints were: no journal copy
+    [note] = RunDirectory(tmp_path).repair_journals(2)
     assert (tmp_path / "metrics.jsonl").read_text() == lines[0] + "\n" + lines[1] + "\n"
+    assert "the records of update 3 and a last line cut short" in note and "redone" in note
 
 
 def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(monkeypatch, tmp_path):
-    original = train_module._records
+    original = loop.chunk_records
 
     def poisoned(metrics, first_update, count, batch_size, seconds):
-        records = original(metrics, first_update, count, batch_size, seconds)
+        records, seed_records = original(metrics, first_update, count, batch_size, seconds)
         for record in records:
             if record["update"] == 3:
                 record["total_loss"] = float("nan")
-        return records
+        return records, seed_records
 
-    monkeypatch.setattr(train_module, "_records", poisoned)
+    monkeypatch.setattr(loop, "chunk_records", poisoned)
     out = tmp_path / "nan"
-    with pytest.raises(TrainingFailed, match=r"NaN at update 3 \(frame 96\).*update 2"):
+    with pytest.raises(TrainingFailed, match=r"NaN at update 3 \(frame 96\).*update 2, is the checkpoint kept"):
         train(_config(out))
     assert json.loads((out / checkpoint.CHECKPOINT_INFO).read_text())["update_index"] == 2
     assert [r["update"] for r in _updates(out)] == [1, 2]
@@ -306,12 +326,12 @@ def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(monkeypatc
 
 def test_cli_errors_exit_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
-        train_module.main(["--no-such-option"])
+        entry_point.main(["--no-such-option"])
     assert exit_info.value.code == 2
-    assert train_module.main(["--agent", "occant+fixed", "--out", str(tmp_path / "x")]) == 2
+    assert entry_point.main(["--agent", "occant+fixed", "--out", str(tmp_path / "x")]) == 2
     assert "NAVIGATION+expo" in capsys.readouterr().err
-    assert train_module.main(["--num-envs", "6", "--num-minibatches", "4", "--out", str(tmp_path / "x")]) == 2
-    assert train_module.main(["--agent", "occant+expo", "--family", "mars", "--out", str(tmp_path / "x")]) == 2
+    assert entry_point.main(["--num-envs", "6", "--num-minibatches", "4", "--out", str(tmp_path / "x")]) == 2
+    assert entry_point.main(["--agent", "occant+expo", "--family", "mars", "--out", str(tmp_path / "x")]) == 2
     assert not (tmp_path / "x").exists()
 
 
@@ -416,21 +436,21 @@ def test_a_run_killed_at_random_points_resumes_exactly(straight_run, tmp_path):
 def test_the_command_line_stays_flat_and_fills_the_nested_configs():
     arguments = ["--num-envs", "36", "--learning-rate", "1e-4", "--hidden-size", "16", "--total-frames", "4096",
                  "--no-map-input", "--replan-interval", "4", "--agent", "fbe+expo", "--no-turn-penalty"]
-    config = train_module.parse_arguments(arguments)
+    config = entry_point.parse_arguments(arguments)
     assert config.ppo == PPOConfig(num_envs=36, learning_rate=1e-4, total_frames=4096)
     assert config.network == ExpoConfig(hidden_size=16, use_map=False)
     assert config.agents == AgentConfig(replan_interval=4)
     assert config.agent == "fbe+expo" and config.no_turn_penalty
     assert config == TrainConfig.flat(num_envs=36, learning_rate=1e-4, hidden_size=16, total_frames=4096,
                                       use_map=False, replan_interval=4, agent="fbe+expo", no_turn_penalty=True)
-    assert train_module.parse_arguments([]) == TrainConfig()
+    assert entry_point.parse_arguments([]) == TrainConfig()
     with pytest.raises(TypeError, match="no field"):
         TrainConfig.flat(no_such_field=1)
 
 
 def test_help_lists_the_flat_options_with_their_help(capsys):
     with pytest.raises(SystemExit):
-        train_module.parse_arguments(["--help"])
+        entry_point.parse_arguments(["--help"])
     text = " ".join(capsys.readouterr().out.split())
     for option, words in [("--num-envs", "Parallel environments"), ("--hidden-size", "GRU width"),
                           ("--no-map-input", "egocentric map"), ("--learning-rate-decay-updates", "falls linearly"),
@@ -456,7 +476,7 @@ def test_saved_configs_of_either_layout_read_alike(tmp_path):
     # A committed run directory of the old, flat layout.
     committed_file = Path(jaxcam.__file__).parents[1] / "experiments/results/runs/expo-occant/config.json"
     committed = json.loads(committed_file.read_text())
-    fields = train_module.saved_train_fields(committed)
+    fields = config_module.saved_train_fields(committed)
     assert fields["agent"] == "occant+expo" and fields["num_envs"] == 128 and fields["total_frames"] == 2_000_000
     assert fields["hidden_size"] == 512 and fields["map_features"] == 512 and fields["use_map"] is True
     assert fields["replan_interval"] == AgentConfig().replan_interval  # such runs took AgentConfig's defaults
@@ -466,9 +486,9 @@ def test_saved_configs_of_either_layout_read_alike(tmp_path):
     RunDirectory(tmp_path / "run").write_config(config)
     saved = json.loads((tmp_path / "run" / "config.json").read_text())
     assert saved["train"]["ppo"]["num_envs"] == 4 and saved["train"]["network"]["use_map"] is False
-    expected = json.loads(json.dumps(train_module.flat_fields(dataclasses.asdict(config))))
-    assert train_module.saved_train_fields(saved) == expected
-    assert train_module.saved_train_fields(_old_layout(config)) == expected
+    expected = json.loads(json.dumps(config_module.flat_fields(dataclasses.asdict(config))))
+    assert config_module.saved_train_fields(saved) == expected
+    assert config_module.saved_train_fields(_old_layout(config)) == expected
     # A run that the old layout names resumes under the same config, and is refused under another.
     (tmp_path / "run" / "config.json").write_text(json.dumps(_old_layout(config)))
     RunDirectory(tmp_path / "run").check_config(config)

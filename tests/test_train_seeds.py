@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxcam import checkpoint, evaluate
-from jaxcam.train import TrainConfig, seed_directory_name, train, write_seed_summary
+from jaxcam.training import TrainConfig, seed_directory_name, train, write_seed_summary
 
 # 4 envs x 8 steps = 32 frames per update; 4 updates; chunks (and checkpoints) of 2 updates; a small map
 # encoder (8-channel convs, FC 32) keeps compilation short on the CPU.
@@ -64,6 +64,25 @@ def test_a_finished_several_seed_run_reruns_to_run_complete(runs, capsys):
     _, several, _ = runs
     summary = train(TrainConfig.flat(out=str(several), seed=3, num_seeds=2, **TINY))
     assert summary["status"] == "complete" and summary["frames"] == 128
+
+
+def test_a_seed_s_damaged_records_are_restored_from_the_run_s_checkpoint(runs, capsys):
+    """The checkpoint of a several-seed run keeps every seed's journal: a seed's damaged line is restored."""
+    _, several, _ = runs
+    path = several / "seed-4" / "metrics.jsonl"
+    whole = path.read_text()
+    path.write_text(whole.replace('"update": 2', '"update": 2,,', 1))
+    summary = train(TrainConfig.flat(out=str(several), seed=3, num_seeds=2, **TINY))
+    assert summary["status"] == "complete" and path.read_text() == whole
+    assert f"{path}: line 2 is damaged; its first 4 lines (to update 4) are restored" in capsys.readouterr().err
+
+
+def test_evaluate_names_the_seed_directories_of_a_several_seed_run(runs, capsys):
+    _, several, _ = runs
+    assert evaluate.main(["--agents", "occant+expo", "--checkpoint", str(several), "--family", "transfer",
+                          "--num-episodes", "1", "--seeds", "0", "--no-progress"]) == 2
+    assert f"trained 2 seeds side by side; pass one seed's run directory, e.g. {several / 'seed-3'}" in \
+        capsys.readouterr().err
 
 
 def test_num_seeds_is_checked():

@@ -5,7 +5,9 @@ state; the weights are the policy's traced ``params``). ``load_camera_policy(run
 what ``python -m jaxcam.train`` wrote: the network's config from ``config.json`` and its
 weights from ``policy.npz``. ``load_policy(run_dir)`` does the same for any learned agent: the
 EXPO camera of a planner agent, or the whole policy of an end-to-end agent
-(``jaxcam.agents.end_to_end``), whose family the run's config names.
+(``jaxcam.agents.end_to_end``), whose family the run's config names. Both refuse weights with a NaN or
+an infinity (``finite_policy``: a run that diverged) and the own directory of a several-seed run (its
+policy stacks the seeds; each seed's is in ``OUT/seed-<s>/``).
 """
 
 from __future__ import annotations
@@ -96,7 +98,21 @@ def _read_run_config(run_dir) -> dict:
     config = checkpoint.read_json(run_dir / checkpoint.CONFIG)
     if "network" not in config:
         raise ValueError(f"{run_dir / checkpoint.CONFIG} names no network; it was not written by jaxcam.train")
+    train = config.get("train", {})
+    if train.get("num_seeds", 1) > 1:  # its policy.npz stacks the seeds' weights
+        first = train.get("seed", 0)
+        raise ValueError(f"{run_dir} trained {train['num_seeds']} seeds side by side; pass one seed's run directory, "
+                         f"e.g. {run_dir / f'seed-{first}'}")
     return config
+
+
+def finite_policy(params, path: Path):
+    """``params``, or ValueError if a weight is NaN or infinite (a run that diverged wrote them)."""
+    bad, total = checkpoint.count_non_finite(params)
+    if bad:
+        raise ValueError(f"the policy {path} holds {bad:,} NaN or infinite weights of {total:,} (the run that wrote "
+                         "it diverged); retrain it with a lower --learning-rate or --max-grad-norm")
+    return params
 
 
 def saved_agent(config: dict) -> str:
@@ -118,7 +134,8 @@ def load_policy(run_dir, greedy: bool = False) -> tuple[CameraPolicy, dict]:
         return load_camera_policy(run_dir, greedy)
     network = learned_network(navigation, camera, ExpoConfig(**_tuples(config["network"])),
                               saved_end_to_end_config(config), config["train"].get("num_goals", 3))
-    params = checkpoint.load_tree(Path(run_dir) / checkpoint.POLICY, weights_template(network))
+    path = Path(run_dir) / checkpoint.POLICY
+    params = finite_policy(checkpoint.load_tree(path, weights_template(network)), path)
     return policy_of(network, params, greedy), config
 
 
@@ -127,5 +144,6 @@ def load_camera_policy(run_dir, greedy: bool = False) -> tuple[CameraPolicy, dic
     run_dir = Path(run_dir)
     config = _read_run_config(run_dir)
     network = network_from_config(config["network"])
-    params = checkpoint.load_tree(run_dir / checkpoint.POLICY, parameter_template(network))
+    params = finite_policy(checkpoint.load_tree(run_dir / checkpoint.POLICY, parameter_template(network)),
+                           run_dir / checkpoint.POLICY)
     return expo_camera(network, params, greedy), config

@@ -15,7 +15,7 @@ from jaxcam import distributed, evaluate
 from jaxcam.agents import Agent
 from jaxcam.config import AgentConfig
 from jaxcam.episodes import subset
-from jaxcam.train import TrainConfig, build
+from jaxcam.training import TrainConfig, build, initial_runner_state, place
 
 CONFIG = TrainConfig.flat(family="procgen", split="train", num_scenes=4, num_train_episodes=8, num_envs=8,
                           num_steps=8, num_minibatches=2, update_epochs=1, total_frames=64, log_every=64,
@@ -24,14 +24,13 @@ CONFIG = TrainConfig.flat(family="procgen", split="train", num_scenes=4, num_tra
 
 
 def one_update(devices: int):
-    setup = build(dataclasses.replace(CONFIG, devices=devices))
-    state = setup.trainer.init(jax.random.PRNGKey(0))
-    if devices > 1:
-        state = distributed.shard_runner_state(state, setup.mesh)
+    config = dataclasses.replace(CONFIG, devices=devices)
+    setup = build(config)
+    state = place(setup, initial_runner_state(setup, config))  # seed axis first, the envs split along the second
     state, metrics = setup.run_chunk(state, 1)
     spread = len(jax.tree_util.tree_leaves(state.env_state)[0].sharding.device_set)
     parameters = [np.asarray(leaf) for leaf in jax.tree_util.tree_leaves(state.params)]
-    return parameters, float(metrics["total_loss"][0]), spread
+    return parameters, float(metrics["total_loss"][0, 0]), spread
 
 
 def evaluation(devices: int):

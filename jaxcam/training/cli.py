@@ -1,0 +1,60 @@
+"""The command line of ``python -m jaxcam.train``: parse the options, train, and turn what went wrong
+into one line and an exit status.
+
+Exit status: 0 done; 2 a user error (a bad option, a run directory that can not be used as it is, one
+another process trains in), named in one ``error:`` line before anything is built; 1 training stopped
+(NaN or infinite weights, a full disk), one ``error:`` line; 130 Ctrl-C and 143 SIGTERM, after the
+checkpoint is saved and a line says so.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import tyro
+
+from jaxcam.training.config import TrainConfig
+from jaxcam.training.loop import train
+from jaxcam.training.run_directory import TrainingFailed
+from jaxcam.training.signals import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated
+
+EXIT_USER_ERROR = 2
+EXIT_FAILED = 1
+
+DESCRIPTION = ("python -m jaxcam.train: train the EXPO camera policy with PPO on top of a planner, or an end-to-end "
+               "agent.")
+
+
+def parse_arguments(argv=None) -> TrainConfig:
+    return tyro.cli(TrainConfig, args=argv, prog="python -m jaxcam.train", description=DESCRIPTION)
+
+
+def main(argv=None) -> int:
+    config = parse_arguments(argv)  # tyro prints the usage line and exits 2 on unknown options
+    try:
+        config.validate()
+        summary = train(config)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except TrainingFailed as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_FAILED
+    except Terminated:
+        return EXIT_TERMINATED
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    print(summary_line(summary, config.out))
+    return 0
+
+
+def summary_line(summary: dict, out: str) -> str:
+    if summary["status"] != "trained":
+        done = "; final evaluation written" if summary["status"] == "evaluated" else ""
+        return f"run complete: {summary['frames']:,} frames{done}, see {out}"
+    last = summary["last"]
+    if summary["compile_seconds"] is None:  # the checkpoint was already the last update
+        return f"run complete: {summary['frames']:,} frames ({summary['seconds']:.0f} s), see {out}"
+    return (f"trained {summary['frames']:,} frames in {summary['seconds']:.0f} s (first chunk with compilation "
+            f"{summary['compile_seconds']:.0f} s); last update: return {last.get('episode_return', 0):.2f}, "
+            f"success {last.get('success', 0):.2f}; run directory {out}")

@@ -1,0 +1,269 @@
+"""The training config (``TrainConfig``), its command-line shape, and the reading of old config files.
+
+``TrainConfig`` nests the configs of PPO, the camera network, the planner agents and the end-to-end
+networks; their fields are options of ``python -m jaxcam.train`` without a prefix (``--num-envs``, not
+``--ppo.num-envs``), so every field name is unique over all of them and ``TrainConfig.replace`` takes
+them flat. ``identity`` is what a resume must match (``SCHEDULE_FIELDS`` may change between a run and
+its resume); ``saved_train_fields`` reads a run's ``config.json`` in either layout it was ever written
+in (flat before the configs were nested, nested since), so old run directories still resume.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Annotated
+
+import tyro
+
+from jaxcam import evaluate
+from jaxcam.agents import Agent
+from jaxcam.agents.end_to_end import EndToEndConfig
+from jaxcam.agents.networks import ExpoConfig
+from jaxcam.config import AgentConfig, _require, require_seeds
+from jaxcam.ppo import PPOConfig
+from jaxcam.registry import FAMILIES
+
+FULL_TEST_SET = 1000  # episodes of a shipped test set (experiments/make_episode_sets.py)
+FRAMES_PER_FINAL_EPISODE = 2000
+MIN_FINAL_EPISODES = 2
+
+# Fields that may differ between a run and its resume (they do not change what is trained).
+SCHEDULE_FIELDS = frozenset({
+    "out", "resume", "overwrite", "progress", "log_every", "checkpoint_every", "eval_every", "eval_episodes",
+    "final_eval", "final_eval_episodes", "final_eval_seeds", "final_eval_families", "eval_batch_size", "devices",
+})
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Train a learned camera (EXPO) with PPO on top of a navigation planner (paper Sec. 3.2 and Suppl. E)."""
+
+    agent: str = "occant+expo"
+    """NAVIGATION+expo: the planner that drives the body (occant, fbe or oracle) and the learned camera; or an
+    end-to-end agent, ddppo or multion + fixed, naive, expo, separated, four or enhanced (jaxcam.agents.end_to_end)."""
+    family: str = "houseexpo"
+    """Scene family to train on (houseexpo, procgen, transfer)."""
+    split: str = "train"
+    """Split of the family to train on."""
+    num_goals: int = 3
+    """N of N-ON (1, 2 or 3)."""
+    num_scenes: int | None = None
+    """Use only the first K scenes of the split (default: all)."""
+    num_train_episodes: int = 512
+    """Training episodes sampled on the split from --seed (an episode bank; resets draw from it)."""
+    num_buckets: int = 1
+    """Scene buckets of similar size, each stepped on a grid its size (jaxcam.buckets; 1: one padded bank). The
+    envs are dealt in proportion to the buckets' episodes; episodes and auto-reset stay as on the padded bank. The
+    periodic and final evaluations sweep their sets in as many buckets (the same per-episode results)."""
+    seed: int = 0
+    """Seed of the network, the training episodes and the rollouts."""
+    num_seeds: int = 1
+    """Training seeds trained side by side in one program (vmapped): --seed, --seed + 1, ...; they share the
+    training episodes (sampled from --seed). With more than one, OUT/seed-<s>/ holds each seed's metrics, policy
+    and final tables (a run directory of its own for python -m jaxcam.evaluate --checkpoint), and OUT their mean."""
+    out: str = "runs/expo-occant"
+    """Run directory (config, metrics, checkpoints, evaluation tables, pictures)."""
+
+    ppo: Annotated[PPOConfig, tyro.conf.OmitArgPrefixes] = dataclasses.field(default_factory=PPOConfig)
+    """PPO (jaxcam.ppo.PPOConfig; its options are flat: --num-envs, --total-frames, --learning-rate, ...)."""
+    network: Annotated[ExpoConfig, tyro.conf.OmitArgPrefixes] = dataclasses.field(default_factory=ExpoConfig)
+    """The camera network (jaxcam.agents.networks.ExpoConfig: --hidden-size, --no-map-input, ...)."""
+    agents: Annotated[AgentConfig, tyro.conf.OmitArgPrefixes] = dataclasses.field(default_factory=AgentConfig)
+    """The planner agents (jaxcam.config.AgentConfig: --replan-interval, ...)."""
+    end_to_end: Annotated[EndToEndConfig, tyro.conf.OmitArgPrefixes] = dataclasses.field(
+        default_factory=EndToEndConfig)
+    """The end-to-end networks (jaxcam.agents.end_to_end.EndToEndConfig: --rgbd-features, --image-size, ...)."""
+    no_heuristic_reward: bool = False
+    """Ablation: alpha = 0 in the camera reward (no heuristic-direction term)."""
+    no_area_reward: bool = False
+    """Ablation: beta = 0 in the camera reward (no explored-area term)."""
+    no_turn_penalty: bool = False
+    """Ablation: no -1 when the camera motor moves."""
+
+    log_every: int = 50_000
+    """Frames between progress/metrics flushes (one compiled chunk of updates)."""
+    checkpoint_every: int = 250_000
+    """Frames between checkpoints."""
+    eval_every: int = 500_000
+    """Frames between evaluations on houseexpo val (0: never)."""
+    eval_episodes: int = 50
+    """Episodes of the val set per periodic evaluation (one seed)."""
+    final_eval: bool = True
+    """Evaluate on houseexpo test and the transfer family at the end."""
+    final_eval_episodes: int | None = None
+    """Episodes of each final test set (default: one per 2,000 frames trained, 2 to 1,000; 2 M frames: all)."""
+    final_eval_seeds: tuple[int, ...] = evaluate.DEFAULT_SEEDS
+    final_eval_families: tuple[str, ...] = ("houseexpo", "transfer")
+    eval_batch_size: int = 1024
+    """Envs per compiled evaluation chunk."""
+    devices: int | None = None
+    """Local devices to spread the envs over (default: all; --num-envs must be a multiple)."""
+    resume: bool = True
+    """Continue from the run directory's checkpoint (--no-resume: start over; its files go to OUT/previous-<time>/)."""
+    overwrite: bool = False
+    """Start over even when --out holds a run; its files are first moved into OUT/previous-<time>/."""
+    progress: bool = True
+    """Show progress bars."""
+
+    # ---------------------------------------------------------------- derived
+    @property
+    def parsed_agent(self) -> Agent:
+        return Agent.parse(self.agent)
+
+    @classmethod
+    def flat(cls, **values) -> TrainConfig:
+        """The default config with ``values`` changed, by flat field names (``num_envs``,
+        ``hidden_size``, ``replan_interval``, ``use_map`` for --no-map-input: a field of ``ppo``,
+        ``network`` or ``agents``, or of the config itself); see ``replace``."""
+        return cls().replace(**values)
+
+    def replace(self, **values) -> TrainConfig:
+        """This config with ``values`` changed, each named by its field's own name: a field of the
+        config itself, or of its ``ppo``, ``network`` or ``agents`` (the names are unique)."""
+        nested: dict[str, dict] = {name: {} for name in NESTED_CONFIGS}
+        top = {}
+        for name, value in values.items():
+            owner = _FIELD_OWNER.get(name)
+            if owner is None:
+                raise TypeError(f"TrainConfig has no field {name!r}")
+            (nested[owner] if owner else top)[name] = value
+        for owner, changes in nested.items():
+            if changes:
+                top[owner] = dataclasses.replace(top.get(owner, getattr(self, owner)), **changes)
+        return dataclasses.replace(self, **top)
+
+    def reward_scales(self) -> dict:
+        scales = {}
+        if self.no_heuristic_reward:
+            scales["heuristic_scale"] = 0.0
+        if self.no_area_reward:
+            scales["area_scale"] = 0.0
+        if self.no_turn_penalty:
+            scales["turn_penalty"] = 0.0
+        return scales
+
+    def validate(self) -> TrainConfig:
+        agent = self.parsed_agent
+        _require(agent.learned, f"--agent must be NAVIGATION+expo (a learned camera) or an end-to-end agent "
+                                f"(ddppo+..., multion+...), got {self.agent!r}; rule-based cameras need no "
+                                "training: score them with python -m jaxcam.evaluate")
+        _require(self.family in FAMILIES, f"unknown --family {self.family!r}; use one of {', '.join(FAMILIES)}")
+        _require(self.num_goals in (1, 2, 3), f"--num-goals must be 1, 2 or 3, got {self.num_goals}")
+        _require(self.num_train_episodes >= 1, f"--num-train-episodes must be >= 1, got {self.num_train_episodes}")
+        _require(self.num_seeds >= 1, f"--num-seeds must be >= 1, got {self.num_seeds}")
+        require_seeds((self.seed, self.seed + self.num_seeds - 1), "--seed (and --seed + --num-seeds - 1)")
+        require_seeds(self.final_eval_seeds, "--final-eval-seeds")
+        _require(self.num_buckets >= 1, f"--num-buckets must be >= 1, got {self.num_buckets}")
+        _require(self.num_seeds == 1 or self.devices in (None, 1),
+                 f"--num-seeds {self.num_seeds} trains the seeds side by side on one device; leave --devices out")
+        for name in ("log_every", "checkpoint_every"):
+            _require(getattr(self, name) > 0, f"--{name.replace('_', '-')} must be > 0 frames")
+        _require(self.eval_every >= 0, "--eval-every must be >= 0 (0: no periodic evaluation)")
+        _require(self.eval_episodes >= 1, "--eval-episodes must be >= 1")
+        _require(self.final_eval_episodes is None or self.final_eval_episodes >= 1,
+                 f"--final-eval-episodes must be >= 1, got {self.final_eval_episodes}; --no-final-eval skips it")
+        _require(len(self.final_eval_seeds) >= 1, "--final-eval-seeds needs at least one seed")
+        _require(self.eval_batch_size >= 1, f"--eval-batch-size must be >= 1, got {self.eval_batch_size}")
+        for family in self.final_eval_families:
+            _require(family in FAMILIES, f"unknown family {family!r} in --final-eval-families")
+        for owner, kind in NESTED_CONFIGS.items():
+            _require(isinstance(getattr(self, owner), kind),
+                     f"TrainConfig.{owner} must be a {kind.__name__}, got {getattr(self, owner)!r}")
+        self.ppo.validate()
+        self.network.validate()
+        self.agents.validate()
+        self.end_to_end.validate()
+        return self
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """The training seeds of the run."""
+        return tuple(range(self.seed, self.seed + self.num_seeds))
+
+    def for_seed(self, seed: int) -> TrainConfig:
+        """The config of one seed of a several-seed run: a single-seed run in OUT/seed-<seed>/."""
+        return dataclasses.replace(self, seed=seed, num_seeds=1, out=str(Path(self.out) / seed_directory_name(seed)))
+
+    def seed_configs(self) -> list[TrainConfig]:
+        """The single-seed config of each training seed, whose ``out`` holds that seed's own files: the
+        run itself for one seed (its files lie in OUT, as they always did), OUT/seed-<s>/ for several."""
+        return [self] if self.num_seeds == 1 else [self.for_seed(seed) for seed in self.seeds]
+
+    def final_episodes(self) -> int:
+        """Episodes of each final test set: --final-eval-episodes, or scaled to the frames trained."""
+        if self.final_eval_episodes is not None:
+            return self.final_eval_episodes
+        return default_final_eval_episodes(self.ppo.total_frames)
+
+    def identity(self) -> dict:
+        """The fields a resume must match, by their flat names (those of ``replace``)."""
+        return {name: value for name, value in flat_fields(dataclasses.asdict(self)).items()
+                if name not in SCHEDULE_FIELDS}
+
+
+# The nested configs of a TrainConfig: field -> class. Their fields are options of the command line
+# without a prefix (--num-envs, not --ppo.num-envs), so every field name is unique over all four.
+NESTED_CONFIGS = {"ppo": PPOConfig, "network": ExpoConfig, "agents": AgentConfig, "end_to_end": EndToEndConfig}
+_FIELD_OWNER = {field.name: "" for field in dataclasses.fields(TrainConfig) if field.name not in NESTED_CONFIGS}
+for _owner, _kind in NESTED_CONFIGS.items():
+    for _field in dataclasses.fields(_kind):
+        assert _field.name not in _FIELD_OWNER, f"{_field.name} is a field of two of TrainConfig's configs"
+        _FIELD_OWNER[_field.name] = _owner
+
+
+def flat_fields(train: dict) -> dict:
+    """A TrainConfig as a dict (``dataclasses.asdict``, or config.json's "train") with the nested
+    configs' fields lifted to the top by their own names."""
+    flat = {name: value for name, value in train.items() if name not in NESTED_CONFIGS}
+    for owner in NESTED_CONFIGS:
+        flat.update(train.get(owner) or {})
+    return flat
+
+
+# The ablation flags of a config.json written before TrainConfig nested its configs: they are
+# ExpoConfig's switches now (the old file's "network" holds their value).
+_OLD_INPUT_FLAGS = ("no_map_input", "no_heuristic_input", "no_navigation_action_input")
+
+
+def saved_train_fields(saved: dict) -> dict:
+    """The flat fields (``flat_fields``) of the TrainConfig that wrote a run's config.json
+    (``saved``: the whole file), in either layout:
+
+    - now: {"train": {..., "ppo": {...}, "network": {...}, "agents": {...}}, "network": {...}};
+    - before the configs were nested (the committed runs in experiments/results/runs/): a flat
+      "train" with the PPO fields, hidden_size, initial_stay_probability and the no_*_input flags,
+      and the whole ExpoConfig in the top-level "network". Its network fields are taken from
+      "network"; it has no AgentConfig, which such a run always took at its defaults, so the
+      defaults of today's AgentConfig fill it.
+
+    A run made before the end-to-end agents has no EndToEndConfig; it never used one, so its defaults fill it.
+    """
+    train = saved["train"]
+    if any(owner in train for owner in NESTED_CONFIGS):
+        flat = flat_fields(train)
+    else:
+        flat = {name: value for name, value in train.items() if name not in _OLD_INPUT_FLAGS}
+        flat.update(saved.get("network") or {})
+        flat.update(_defaults(AgentConfig(), flat))
+    flat.update(_defaults(EndToEndConfig(), flat))
+    return flat
+
+
+def _defaults(config, present: dict) -> dict:
+    """The fields of ``config`` (as JSON would store them) that ``present`` lacks."""
+    return {name: value for name, value in json.loads(json.dumps(dataclasses.asdict(config))).items()
+            if name not in present}
+
+
+def seed_directory_name(seed: int) -> str:
+    return f"seed-{seed}"
+
+
+def default_final_eval_episodes(total_frames: int) -> int:
+    """One test episode per 2,000 frames trained, 2 to 1,000: a paper-length run (2 M frames) is
+    scored on the whole set, and a first try of a few thousand frames on the CPU gets its result in
+    about a minute (2 episodes x 5 seeds x 2 families, mostly compilation) instead of the hours that
+    1,000 episodes take there (about 0.4 s per transfer and 2 s per houseexpo episode on 2 cores)."""
+    return min(FULL_TEST_SET, max(MIN_FINAL_EPISODES, total_frames // FRAMES_PER_FINAL_EPISODE))

@@ -1,0 +1,184 @@
+"""What a training config builds: the env, the network, the PPO trainer and the compiled chunk of updates.
+
+``build(config)`` is cached per process (a resume, or a second run of the same config in one process,
+neither rebuilds nor recompiles). The runner state always carries a leading seed axis, ``[S, ...]``
+with S = ``--num-seeds`` (one seed is S = 1; PureJaxRL's ``vmap(train)(keys)``): the loop and the run
+directory have one code path for one seed and several. Only the compiled update differs: several
+seeds are vmapped (``ppo.Trainer.pure_update_seeds``), one runs unbatched (``one_seed_program`` says why).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from jaxcam import buckets, distributed, evaluate
+from jaxcam.agents import MAPPER_OF, PlannerCameraEnv
+from jaxcam.agents.end_to_end import EndToEndEnv, env_config
+from jaxcam.agents.learned import learned_network, policy_of
+from jaxcam.ppo import add_seed_axis, make_trainer, seed_slice
+from jaxcam.registry import make
+from jaxcam.training.config import SCHEDULE_FIELDS, TrainConfig
+
+INFO_KEYS = evaluate.METRICS  # episode metrics of the step's info averaged per update
+
+
+@dataclasses.dataclass
+class Setup:
+    config: TrainConfig
+    env: object  # PlannerCameraEnv or EndToEndEnv, or a buckets.BucketedEnv of one
+    env_params: object
+    network: object  # ExpoNetwork or EndToEndNetwork (jaxcam.agents.learned.learned_network)
+    trainer: object
+    updates_per_chunk: int
+    run_chunk: object  # (runner_state, count) -> (runner_state, metrics); see chunk_runner
+    mesh: object = None  # jax.sharding.Mesh over the devices the envs are spread on
+
+
+_SETUPS: dict[TrainConfig, Setup] = {}
+# Fields that change neither the env, the network nor the compiled chunk (a cached setup serves them).
+_UNCOMPILED_FIELDS = SCHEDULE_FIELDS - {"log_every", "devices"}
+
+
+def build(config: TrainConfig) -> Setup:
+    """The env, network, PPO trainer and compiled chunk of a config (cached per process, so a
+    resume or a second run of the same config in one process does not rebuild or recompile)."""
+    key = dataclasses.replace(config, **{name: getattr(TrainConfig, name) for name in _UNCOMPILED_FIELDS
+                                         if hasattr(TrainConfig, name)})
+    if key not in _SETUPS:
+        _SETUPS[key] = _build(config)
+    return _SETUPS[key]
+
+
+def _build(config: TrainConfig) -> Setup:
+    agent = config.parsed_agent
+    mesh = distributed.make_mesh(1 if config.num_seeds > 1 else config.devices)
+    distributed.check_divisible(config.ppo.num_envs, mesh, "--num-envs")
+    ppo = config.ppo
+    wrapped, params = buckets.make_bucketed(*training_env(config), config.num_buckets, ppo.num_envs,
+                                            mesh.devices.size)
+    network = learned_network(agent.navigation, agent.camera, config.network, config.end_to_end, config.num_goals)
+    trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS)
+    updates_per_chunk = max(1, min(ppo.num_updates, config.log_every // ppo.batch_size))
+    if mesh.devices.size > 1:
+        params = distributed.replicate(params, mesh)
+    setup = Setup(config, wrapped, params, network, trainer, updates_per_chunk, None, mesh)
+    setup.run_chunk = chunk_runner(setup)
+    return setup
+
+
+def training_env(config: TrainConfig):
+    """(env, params) that PPO trains on: the planner wrapper with the camera reward for a planner agent,
+    the end-to-end wrapper with its variant's reward (jaxcam.agents.end_to_end.VARIANTS) otherwise."""
+    agent = config.parsed_agent
+    common = dict(family=config.family, split=config.split, num_scenes=config.num_scenes,
+                  num_goals=config.num_goals, num_episodes=config.num_train_episodes, seed=config.seed,
+                  progress=config.progress, **config.reward_scales())
+    if agent.end_to_end:
+        env, params = make(config=env_config(agent.navigation, agent.camera, config.end_to_end, config.num_goals),
+                           **common)
+        return EndToEndEnv(env, agent.camera), params
+    env, params = make(mapper=MAPPER_OF[agent.navigation], auto_reset=True, reward="camera", **common)
+    return PlannerCameraEnv(env, agent.navigation, config.agents), params
+
+
+def policy_template(config: TrainConfig):
+    """The untrained policy of ``config``'s agent (its weights traced: evaluations take trained ones)."""
+    agent = config.parsed_agent
+    return policy_of(learned_network(agent.navigation, agent.camera, config.network, config.end_to_end,
+                                     config.num_goals))
+
+
+def initial_runner_state(setup: Setup, config: TrainConfig, shape_only: bool = False):
+    """The runner state before the first update, with its leading seed axis (``config.seeds``; on
+    several devices ``place`` spreads it over the setup's mesh). ``shape_only``: its shapes and dtypes
+    (``jax.ShapeDtypeStruct``s), without computing it."""
+    trainer, params = setup.trainer, setup.env_params
+    if config.num_seeds == 1:  # see one_seed_program
+        key = jax.random.PRNGKey(config.seed)
+        state = jax.eval_shape(trainer.pure_init, key, params) if shape_only else trainer.init(key)
+        return add_seed_axis(state)
+    keys = jnp.stack([jax.random.PRNGKey(seed) for seed in config.seeds])
+    if shape_only:
+        return jax.eval_shape(trainer.pure_init_seeds, keys, params)
+    return jax.jit(trainer.pure_init_seeds)(keys, params)
+
+
+def place(setup: Setup, runner_state):
+    """``runner_state`` (seed axis first) on the setup's mesh: the per-env parts split over its devices."""
+    if setup.mesh.devices.size == 1:
+        return runner_state
+    return distributed.shard_runner_state(runner_state, setup.mesh, seed_axis=True)
+
+
+# The seed axis taken off and put back, each by a program of its own (data movement only, exact).
+_first_seed = jax.jit(lambda tree: seed_slice(tree, 0))
+_as_only_seed = jax.jit(add_seed_axis)
+
+
+def one_seed_program(program):
+    """``program`` (``(state, count) -> (state, metrics[count])`` of one seed's unbatched state) as a
+    program of a state with a seed axis of one (metrics ``[count, 1]``).
+
+    One seed runs the unbatched update, not ``vmap`` over an axis of size 1, and the axis is taken off
+    and put back outside its compiled program: inside it, even that reshape changes XLA's float
+    rounding (measured on the tiny run of tests/test_train.py: ``vmap`` moved the weights by 3e-8 after
+    4 updates, a reshape inside the program the losses of update 3 by 3e-6). So a one-seed run gives
+    the numbers of the runs made before the seed axis was always there, bit for bit."""
+
+    def run(runner_state, count):
+        state, metrics = program(_first_seed(runner_state), count)
+        return _as_only_seed(state), jax.tree_util.tree_map(lambda values: values[:, None], metrics)
+
+    return run
+
+
+def chunk_runner(setup: Setup):
+    """``(runner_state, count) -> (runner_state, metrics[count, seeds])``: ``count <= K`` PPO updates
+    of every seed (the runner state seed axis first; several seeds vmapped, one by ``one_seed_program``).
+
+    On a GPU one jitted ``lax.scan`` of K (``updates_per_chunk``) updates serves every chunk,
+    the shorter last one included: updates past ``count`` are skipped by a real branch (the
+    predicate is not batched). On the CPU the updates are jitted one by one instead: XLA's CPU
+    backend runs the network's convolution gradients 5-25x slower inside a loop or a branch
+    than at the top level of a program (measured, docs/design/ppo.md), the same reason PPO unrolls its
+    epochs there.
+    """
+    trainer, size = setup.trainer, setup.updates_per_chunk
+    one_seed = setup.config.num_seeds == 1
+    pure_update = trainer.pure_update if one_seed else trainer.pure_update_seeds
+    if trainer.unroll_epochs:
+        update = jax.jit(pure_update)
+
+        def run_one_by_one(runner_state, count):
+            rows = []
+            for _ in range(count):
+                runner_state, metrics = update(runner_state, setup.env_params)
+                rows.append(metrics)
+            return runner_state, jax.tree_util.tree_map(lambda *values: jnp.stack(values), *rows)
+
+        return one_seed_program(run_one_by_one) if one_seed else run_one_by_one
+
+    def run(runner_state, env_params, count):
+        def update(state):
+            return pure_update(state, env_params)
+
+        metrics_shape = jax.eval_shape(update, runner_state)[1]
+
+        def body(state, index):
+            return jax.lax.cond(index < count, update,
+                                lambda s: (s, jax.tree_util.tree_map(lambda m: jnp.zeros(m.shape, m.dtype),
+                                                                     metrics_shape)), state)
+
+        return jax.lax.scan(body, runner_state, jnp.arange(size))
+
+    # No buffer donation: a Ctrl-C lands while a chunk runs, and the state it started from must
+    # still be readable then to be saved (the runner state is small next to the GPU's memory).
+    compiled = jax.jit(run)
+
+    def run_chunk(runner_state, count):
+        return compiled(runner_state, setup.env_params, jnp.int32(count))
+
+    return one_seed_program(run_chunk) if one_seed else run_chunk
