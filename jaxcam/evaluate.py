@@ -41,7 +41,7 @@ from jaxcam.agents import (
 )
 from jaxcam.agents.end_to_end import EndToEndConfig, EndToEndEnv, env_config
 from jaxcam.agents.planners import FOUND_TRIGGERS
-from jaxcam.config import EMBODIMENTS, FOUND_RULES, AgentConfig, WorldConfig
+from jaxcam.config import EMBODIMENTS, FOUND_RULES, AgentConfig, WorldConfig, require_seeds
 from jaxcam.registry import FAMILIES, make
 
 METRICS = ("success", "progress", "spl", "ppl", "motor_use")
@@ -437,6 +437,24 @@ def validate_arguments(arguments) -> None:
                           ("--num-episodes", arguments.num_episodes), ("--num-buckets", arguments.num_buckets)):
         if value is not None and value < 1:
             raise ValueError(f"{option} must be >= 1, got {value}")
+    require_seeds(arguments.seeds, "--seeds")
+
+
+def check_trained_for(checkpoint_dir, trained: Agent, trained_goals: int, agents, num_goals: int) -> None:
+    """ValueError unless the learned ``agents`` are what the checkpoint trained: the same end-to-end agent,
+    or an EXPO camera on the planner it was trained with, at the goal count it was trained for."""
+    for agent in agents:
+        if (agent.end_to_end or trained.end_to_end) and agent != trained:
+            raise ValueError(f"the checkpoint {checkpoint_dir} trained {trained.name}, not {agent.name}; "
+                             f"pass --agents {trained.name} or that agent's run directory")
+        if agent.navigation != trained.navigation:
+            raise ValueError(f"the checkpoint {checkpoint_dir} trained its camera on the {trained.navigation} "
+                             f"planner, not {agent.navigation}; pass --agents {trained.name}, or the run directory "
+                             f"of a {agent.name} training")
+    if num_goals != trained_goals:
+        raise ValueError(f"the checkpoint {checkpoint_dir} was trained on {trained_goals}-ON, not --num-goals "
+                         f"{num_goals}; pass --num-goals {trained_goals}, or the run directory of a {num_goals}-ON "
+                         "training")
 
 
 def episode_set_of_arguments(arguments):
@@ -484,11 +502,8 @@ def main(argv=None) -> int:
             from jaxcam.agents.learned import load_policy, saved_agent, saved_end_to_end_config
 
             camera, saved = load_policy(arguments.checkpoint, greedy=arguments.greedy)
-            trained = Agent.parse(saved_agent(saved))
-            for agent in learned:
-                if (agent.end_to_end or trained.end_to_end) and agent != trained:
-                    raise ValueError(f"the checkpoint {arguments.checkpoint} trained {trained.name}, not {agent.name}; "
-                                     f"pass --agents {trained.name} or that agent's run directory")
+            check_trained_for(arguments.checkpoint, Agent.parse(saved_agent(saved)),
+                              saved.get("train", {}).get("num_goals", 3), learned, arguments.num_goals)
             network_config = saved_end_to_end_config(saved)
         summaries = []
         for agent in agents:

@@ -34,6 +34,43 @@ def test_evaluate_names_a_bad_option(option, value, no_evaluation, capsys):
     assert error.startswith(f"error: {option} ") and "\n" not in error, error
 
 
+@pytest.fixture(scope="module")
+def trained_camera(tmp_path_factory):
+    """A run directory as ``python -m jaxcam.train --agent occant+expo`` leaves it (untrained weights)."""
+    import jax
+
+    from jaxcam.agents.learned import learned_network, weights_template
+    from jaxcam.training import RunDirectory, TrainConfig
+
+    out = tmp_path_factory.mktemp("occant-expo")
+    config = TrainConfig.flat(out=str(out), hidden_size=8, map_channels=(4, 4, 4), map_features=8)
+    network = learned_network("occant", "expo", config.network, config.end_to_end, config.num_goals)
+    weights = jax.tree_util.tree_map(lambda leaf: np.zeros(leaf.shape, leaf.dtype), weights_template(network))
+    RunDirectory(out).write_config(config)
+    RunDirectory(out).save_policy(weights, 0, 0)
+    return out
+
+
+@pytest.mark.parametrize("options, words", [
+    (["--agents", "fbe+expo"], "trained its camera on the occant planner, not fbe; pass --agents occant+expo"),
+    (["--agents", "occant+expo", "--num-goals", "1"], "was trained on 3-ON, not --num-goals 1; pass --num-goals 3"),
+])
+def test_evaluate_refuses_a_checkpoint_of_another_planner_or_goal_count(trained_camera, options, words,
+                                                                        no_evaluation, capsys):
+    arguments = [*options, "--checkpoint", str(trained_camera), "--family", "transfer", "--no-progress"]
+    assert evaluate.main(arguments) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("error: ") and "\n" not in error and words in error, error
+
+
+@pytest.mark.parametrize("seed", ["-1", "4294967296"])
+def test_evaluate_refuses_a_seed_that_is_no_32_bit_key(seed, no_evaluation, capsys):
+    assert evaluate.main(["--agents", "occant+fixed", "--family", "transfer", "--seeds", "0", seed]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error == (f"error: --seeds must be whole numbers from 0 to 4294967295 (32-bit random-key seeds; a "
+                     f"negative one would wrap around to another seed's key), got {seed}")
+
+
 def test_evaluate_names_the_family_of_an_episode_set(no_evaluation, capsys):
     path = episodes.shipped_set_path("houseexpo", "test", 3)
     assert evaluate.main(["--agents", "occant+fixed", "--episodes", str(path), "--family", "transfer"]) == 2
