@@ -64,8 +64,9 @@ class PPOConfig:
     """Parallel environments (ref: 36 processes)."""
     num_steps: int = 128
     """PPO rollout length per update."""
-    total_frames: int = 2_000_000
-    """Environment steps over all envs (paper: 2 M for the planner agents)."""
+    total_frames: int = 3_691_008
+    """Environment steps over all envs: 801 updates of 36 x 128, the released camera checkpoint of the planner
+    agents (ref ``ckpt.16_3691k.pth``; the paper's text says 2 M)."""
     update_epochs: int = 2
     """PPO epochs over each rollout."""
     num_minibatches: int = 4
@@ -82,7 +83,13 @@ class PPOConfig:
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_epsilon: float = 0.2
-    """PPO clip range."""
+    """PPO clip range (at the first update; see clip_decay)."""
+    clip_decay: bool = True
+    """Decay the clip range with the learning rate, clip_epsilon * lr / learning_rate (ref use_linear_clip_decay;
+    with the reference's 300,000-update decay, nearly constant within a run)."""
+    bootstrap_truncated: bool = False
+    """Continue a truncated episode's advantage with the value of where it stopped (PureJaxRL-style GAE on
+    truncation); False treats a truncated step as terminal, as the reference does (its masks are 1 - done)."""
     entropy_coefficient: float = 0.01
     """Entropy bonus (ref; paper text: 0.001)."""
     value_coefficient: float = 0.5
@@ -123,8 +130,9 @@ class PPOConfig:
             raise ValueError(
                 f"PPOConfig.total_frames ({self.total_frames}) is less than one rollout, num_envs * num_steps = "
                 f"{self.batch_size}; raise total_frames or lower num_envs/num_steps")
-        if not isinstance(self.normalize_advantages, bool):
-            raise ValueError(f"PPOConfig.normalize_advantages must be True or False, got {self.normalize_advantages!r}")
+        for name in ("normalize_advantages", "clip_decay", "bootstrap_truncated"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"PPOConfig.{name} must be True or False, got {getattr(self, name)!r}")
         decay = self.learning_rate_decay_updates
         if decay is not None and (isinstance(decay, bool) or not isinstance(decay, int | np.integer) or decay < 0):
             raise ValueError(f"PPOConfig.learning_rate_decay_updates must be a whole number of updates >= 0 (0: "
@@ -339,6 +347,14 @@ def generalized_advantages(rewards, values, terminated, truncated, bootstrap_val
 
     _, advantages = jax.lax.scan(backward, jnp.zeros_like(deltas[0]), (deltas, continuation), reverse=True)
     return advantages, advantages + values
+
+
+def episode_ends(terminated, truncated, bootstrap_truncated: bool):
+    """(terminated, truncated) as GAE is to treat them (``PPOConfig.bootstrap_truncated``): as they are, or
+    every truncated step terminal, as the reference does (its masks are 1 - done)."""
+    if bootstrap_truncated:
+        return terminated, truncated
+    return jnp.asarray(terminated, bool) | jnp.asarray(truncated, bool), jnp.zeros_like(truncated, dtype=bool)
 
 
 # ---------------------------------------------------------------------------- state
@@ -664,11 +680,19 @@ class Trainer:
         _, outputs = jax.lax.scan(step, initial_hidden, (observation, episode_start, action))
         return outputs
 
-    def _loss(self, params, minibatch: Batch, initial_hidden):
+    def clip_range(self, update_index):
+        """The PPO clip range at update ``update_index`` (``PPOConfig.clip_decay``)."""
+        config = self.config
+        if not config.clip_decay:
+            return jnp.float32(config.clip_epsilon)
+        rate = self.learning_rate(update_index * self.steps_per_update) / config.learning_rate
+        return (config.clip_epsilon * rate).astype(jnp.float32)
+
+    def _loss(self, params, minibatch: Batch, initial_hidden, clip):
         config = self.config
         log_prob, entropies, value = self.evaluate_actions(params, initial_hidden, minibatch.observation,
                                                            minibatch.episode_start, minibatch.action)
-        clipped_value = minibatch.value + jnp.clip(value - minibatch.value, -config.clip_epsilon, config.clip_epsilon)
+        clipped_value = minibatch.value + jnp.clip(value - minibatch.value, -clip, clip)
         value_loss = 0.5 * jnp.mean(jnp.maximum(jnp.square(value - minibatch.target),
                                                 jnp.square(clipped_value - minibatch.target)))
         log_ratio = log_prob - minibatch.log_prob
@@ -676,15 +700,14 @@ class Trainer:
         advantage = minibatch.advantage
         if config.normalize_advantages:
             advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8)
-        policy_loss = -jnp.mean(jnp.minimum(
-            ratio * advantage, jnp.clip(ratio, 1.0 - config.clip_epsilon, 1.0 + config.clip_epsilon) * advantage))
+        policy_loss = -jnp.mean(jnp.minimum(ratio * advantage, jnp.clip(ratio, 1.0 - clip, 1.0 + clip) * advantage))
         mean_entropy = jnp.mean(entropies)
         total_loss = policy_loss + config.value_coefficient * value_loss - config.entropy_coefficient * mean_entropy
         metrics = dict(
             total_loss=total_loss, value_loss=value_loss, policy_loss=policy_loss, entropy=mean_entropy,
             # The low-variance estimator of KL(old || new) (Schulman's k3).
             approx_kl=jnp.mean((ratio - 1.0) - log_ratio),
-            clip_fraction=jnp.mean((jnp.abs(ratio - 1.0) > config.clip_epsilon).astype(jnp.float32)),
+            clip_fraction=jnp.mean((jnp.abs(ratio - 1.0) > clip).astype(jnp.float32)),
         )
         return total_loss, metrics
 
@@ -692,9 +715,11 @@ class Trainer:
         config = self.config
         update_index = runner_state.update_index
         runner_state, rollout = self.pure_collect(runner_state, env_params)
+        terminated, truncated = episode_ends(rollout.terminated, rollout.truncated, config.bootstrap_truncated)
         advantages, targets = generalized_advantages(
-            rollout.reward, rollout.value, rollout.terminated, rollout.truncated, rollout.bootstrap_value,
+            rollout.reward, rollout.value, terminated, truncated, rollout.bootstrap_value,
             rollout.last_value, config.gamma, config.gae_lambda)
+        clip = self.clip_range(update_index)
         batch = Batch(observation=rollout.observation, episode_start=rollout.episode_start, action=rollout.action,
                       log_prob=rollout.log_prob, value=rollout.value, advantage=advantages, target=targets)
         key, epochs_key = jax.random.split(runner_state.key)
@@ -703,7 +728,7 @@ class Trainer:
         def minibatch_step(carry, minibatch):
             params, opt_state = carry
             minibatch, hidden = minibatch
-            grads, metrics = gradient(params, minibatch, hidden)
+            grads, metrics = gradient(params, minibatch, hidden, clip)
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
             return (optax.apply_updates(params, updates), opt_state), metrics
 
@@ -737,6 +762,7 @@ class Trainer:
         metrics = {name: jnp.mean(value) for name, value in loss_metrics.items()}
         metrics.update(
             learning_rate=jnp.asarray(self.learning_rate(update_index * self.steps_per_update), jnp.float32),
+            clip_range=clip,
             mean_reward=jnp.mean(rollout.reward),
             episodes_done=episodes_done,
             episode_return=_masked_mean(rollout.completed_return, done, episodes_done),

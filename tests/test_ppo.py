@@ -486,19 +486,54 @@ def test_config_defaults_and_sizes():
     assert (config.entropy_coefficient, config.value_coefficient, config.max_grad_norm) == (0.01, 0.5, 0.2)
     assert config.learning_rate_decay_updates == 300_000 and config.normalize_advantages is False
     assert config.batch_size == 4608 and config.minibatch_size == 1152
-    # 2 M frames: 434 updates, 3,472 gradient steps.
-    assert config.num_updates == 434 and config.num_updates * config.update_epochs * config.num_minibatches == 3472
+    # The released checkpoint's 3.69 M frames: 801 updates, 6,408 gradient steps (the paper's 2 M: 434, 3,472).
+    assert config.total_frames == 3_691_008
+    assert config.num_updates == 801 and config.num_updates * config.update_epochs * config.num_minibatches == 6408
+    assert config.replace(total_frames=2_000_000).num_updates == 434
+    # The reference's clip range decays with the learning rate; its truncated steps end returns.
+    assert config.clip_decay is True and config.bootstrap_truncated is False
+
+
+def test_a_truncated_step_ends_the_return_unless_bootstrapped():
+    from jaxcam.ppo import episode_ends, generalized_advantages
+
+    rewards = jnp.ones((4, 1))
+    values = jnp.full((4, 1), 5.0)
+    terminated = jnp.zeros((4, 1), bool)
+    truncated = jnp.zeros((4, 1), bool).at[1, 0].set(True)
+    common = dict(bootstrap_values=values, last_value=jnp.full((1,), 5.0), gamma=0.9, gae_lambda=1.0)
+    as_reference, _ = generalized_advantages(rewards, values, *episode_ends(terminated, truncated, False), **common)
+    as_terminal, _ = generalized_advantages(rewards, values, truncated, terminated, **common)
+    bootstrapped, _ = generalized_advantages(rewards, values, *episode_ends(terminated, truncated, True), **common)
+    np.testing.assert_allclose(as_reference, as_terminal)
+    # Step 1 truncated: the reference's target there is its reward alone, 1 - 5; bootstrapped, 1 + 0.9 * 5 - 5.
+    assert float(as_reference[1, 0]) == pytest.approx(-4.0)
+    assert float(bootstrapped[1, 0]) == pytest.approx(0.5)
+
+
+def test_the_clip_range_decays_with_the_learning_rate():
+    from jaxcam.ppo import Trainer
+
+    class Stub:
+        config = PPOConfig(learning_rate_decay_updates=100)
+        steps_per_update = 8
+        learning_rate = staticmethod(learning_rate_schedule(config, 8))
+
+    assert float(Trainer.clip_range(Stub(), jnp.int32(0))) == pytest.approx(0.2)
+    assert float(Trainer.clip_range(Stub(), jnp.int32(50))) == pytest.approx(0.1)
+    Stub.config = Stub.config.replace(clip_decay=False)
+    assert float(Trainer.clip_range(Stub(), jnp.int32(50))) == pytest.approx(0.2)
 
 
 def test_learning_rate_schedules():
     config = PPOConfig()
     reference = learning_rate_schedule(config, 8)
-    # Decayed over 300,000 updates: after a whole 2 M-frame run it has lost 0.14 %.
+    # Decayed over 300,000 updates: after a whole 3.69 M-frame run it has lost 0.27 %.
     assert float(reference(0)) == pytest.approx(2.5e-4)
-    assert float(reference(434 * 8)) == pytest.approx(2.5e-4 * (1 - 434 / 300_000), rel=1e-5)
+    assert float(reference(801 * 8)) == pytest.approx(2.5e-4 * (1 - 801 / 300_000), rel=1e-5)
     assert float(learning_rate_schedule(config.replace(learning_rate_decay_updates=0), 8)(10**6)) == 2.5e-4
     to_the_end = learning_rate_schedule(config.replace(learning_rate_decay_updates=None), 8)
-    assert float(to_the_end(434 * 8)) == pytest.approx(0.0, abs=1e-12)
+    assert float(to_the_end(801 * 8)) == pytest.approx(0.0, abs=1e-12)
 
 
 # ---------------------------------------------------------------------------- the CartPole reference check

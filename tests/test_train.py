@@ -472,6 +472,17 @@ def _old_layout(config: TrainConfig) -> dict:
     return {"train": train, "network": network}
 
 
+def test_training_episodes_run_to_their_own_budget_and_evaluations_to_500_steps():
+    from jaxcam.training.setup import training_env
+
+    config = _config("unused", training_step_budget=2500, found_rule="agent")
+    env, _ = training_env(config)
+    assert env.config.core.world.step_budget == 2500 and env.config.episode.found_rule == "agent"
+    assert TrainConfig().training_step_budget == 2500
+    with pytest.raises(ValueError, match="--found-rule"):
+        _config("unused", found_rule="sometimes").validate()
+
+
 def test_saved_configs_of_either_layout_read_alike(tmp_path):
     # A committed run directory of the old, flat layout.
     committed_file = Path(jaxcam.__file__).parents[1] / "experiments/results/runs/expo-occant/config.json"
@@ -480,6 +491,9 @@ def test_saved_configs_of_either_layout_read_alike(tmp_path):
     assert fields["agent"] == "occant+expo" and fields["num_envs"] == 128 and fields["total_frames"] == 2_000_000
     assert fields["hidden_size"] == 512 and fields["map_features"] == 512 and fields["use_map"] is True
     assert fields["replan_interval"] == AgentConfig().replan_interval  # such runs took AgentConfig's defaults
+    # Made before these options: 500-step training episodes, the oracle's FOUND, constant clip, bootstrapping.
+    assert (fields["training_step_budget"], fields["found_rule"]) == (500, "oracle")
+    assert fields["clip_decay"] is False and fields["bootstrap_truncated"] is True
     assert "no_map_input" not in fields
     # The layout written now, and the old layout of the same config, read as the config's own fields.
     config = _config(tmp_path / "run", use_map=False, learning_rate=1e-4)

@@ -21,7 +21,7 @@ from jaxcam import evaluate
 from jaxcam.agents import Agent
 from jaxcam.agents.end_to_end import EndToEndConfig
 from jaxcam.agents.networks import ExpoConfig
-from jaxcam.config import AgentConfig, _require, require_seeds
+from jaxcam.config import FOUND_RULES, AgentConfig, _require, require_seeds
 from jaxcam.ppo import PPOConfig
 from jaxcam.registry import FAMILIES
 
@@ -53,6 +53,13 @@ class TrainConfig:
     """Use only the first K scenes of the split (default: all)."""
     num_train_episodes: int = 512
     """Training episodes sampled on the split from --seed (an episode bank; resets draw from it)."""
+    training_step_budget: int = 2500
+    """Steps of a training episode before it is truncated (ref multinav_mp3d.yaml MAX_EPISODE_STEPS; only the
+    reference's evaluation command sets 500). Evaluations, periodic and final, keep WorldConfig.step_budget (500)."""
+    found_rule: str = "oracle"
+    """Who calls FOUND in the training episodes (EpisodeConfig.found_rule): oracle (within 1.5 m, the paper's
+    text) or agent (the planner calls it, the reference code; a call beyond 1.5 m fails the episode). The final
+    and periodic evaluations use the same rule."""
     num_buckets: int = 1
     """Scene buckets of similar size, each stepped on a grid its size (jaxcam.buckets; 1: one padded bank). The
     envs are dealt in proportion to the buckets' episodes; episodes and auto-reset stay as on the padded bank. The
@@ -152,6 +159,10 @@ class TrainConfig:
         _require(self.family in FAMILIES, f"unknown --family {self.family!r}; use one of {', '.join(FAMILIES)}")
         _require(self.num_goals in (1, 2, 3), f"--num-goals must be 1, 2 or 3, got {self.num_goals}")
         _require(self.num_train_episodes >= 1, f"--num-train-episodes must be >= 1, got {self.num_train_episodes}")
+        _require(self.training_step_budget >= 1,
+                 f"--training-step-budget must be >= 1 steps, got {self.training_step_budget}")
+        _require(self.found_rule in FOUND_RULES, f"--found-rule must be one of {', '.join(FOUND_RULES)}, got "
+                                                 f"{self.found_rule!r}")
         _require(self.num_seeds >= 1, f"--num-seeds must be >= 1, got {self.num_seeds}")
         require_seeds((self.seed, self.seed + self.num_seeds - 1), "--seed (and --seed + --num-seeds - 1)")
         require_seeds(self.final_eval_seeds, "--final-eval-seeds")
@@ -239,6 +250,7 @@ def saved_train_fields(saved: dict) -> dict:
       defaults of today's AgentConfig fill it.
 
     A run made before the end-to-end agents has no EndToEndConfig; it never used one, so its defaults fill it.
+    A run made before a field of ``LEGACY_VALUES`` existed trained with that field's value there.
     """
     train = saved["train"]
     if any(owner in train for owner in NESTED_CONFIGS):
@@ -248,7 +260,14 @@ def saved_train_fields(saved: dict) -> dict:
         flat.update(saved.get("network") or {})
         flat.update(_defaults(AgentConfig(), flat))
     flat.update(_defaults(EndToEndConfig(), flat))
+    flat.update({name: value for name, value in LEGACY_VALUES.items() if name not in flat})
     return flat
+
+
+# What a run trained with before these fields existed (it never had the choice): 500-step training
+# episodes, the oracle's FOUND, a constant clip range and GAE bootstrapped on truncation.
+LEGACY_VALUES = {"training_step_budget": 500, "found_rule": "oracle", "clip_decay": False,
+                 "bootstrap_truncated": True}
 
 
 def _defaults(config, present: dict) -> dict:

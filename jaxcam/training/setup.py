@@ -18,6 +18,8 @@ from jaxcam import buckets, distributed, evaluate
 from jaxcam.agents import MAPPER_OF, PlannerCameraEnv
 from jaxcam.agents.end_to_end import EndToEndEnv, env_config
 from jaxcam.agents.learned import learned_network, policy_of
+from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig
+from jaxcam.env import EnvConfig
 from jaxcam.ppo import add_seed_axis, make_trainer, seed_slice
 from jaxcam.registry import make
 from jaxcam.training.config import SCHEDULE_FIELDS, TrainConfig
@@ -74,13 +76,21 @@ def training_env(config: TrainConfig):
     the end-to-end wrapper with its variant's reward (jaxcam.agents.end_to_end.VARIANTS) otherwise."""
     agent = config.parsed_agent
     common = dict(family=config.family, split=config.split, num_scenes=config.num_scenes,
-                  num_goals=config.num_goals, num_episodes=config.num_train_episodes, seed=config.seed,
-                  progress=config.progress, **config.reward_scales())
+                  num_episodes=config.num_train_episodes, seed=config.seed, progress=config.progress,
+                  **config.reward_scales())
     if agent.end_to_end:
-        env, params = make(config=env_config(agent.navigation, agent.camera, config.end_to_end, config.num_goals),
-                           **common)
+        environment = env_config(agent.navigation, agent.camera, config.end_to_end, config.num_goals,
+                                 found_rule=config.found_rule)
+    else:
+        environment = EnvConfig(core=CoreConfig(map=MapConfig(mapper=MAPPER_OF[agent.navigation])),
+                                episode=EpisodeConfig(num_goals=config.num_goals, found_rule=config.found_rule),
+                                auto_reset=True, reward="camera")
+    # Training episodes run longer than evaluation ones (TrainConfig.training_step_budget; ref).
+    world = dataclasses.replace(environment.core.world, step_budget=config.training_step_budget)
+    environment = environment.replace(core=environment.core.replace(world=world))
+    env, params = make(config=environment, **common)
+    if agent.end_to_end:
         return EndToEndEnv(env, agent.camera), params
-    env, params = make(mapper=MAPPER_OF[agent.navigation], auto_reset=True, reward="camera", **common)
     return PlannerCameraEnv(env, agent.navigation, config.agents), params
 
 
