@@ -39,7 +39,8 @@ from jaxcam.ppo import (
 CARTPOLE_CONFIG = PPOConfig(num_envs=4, num_steps=128, total_frames=500_000, update_epochs=4, num_minibatches=4,
                             learning_rate=2.5e-4, learning_rate_decay_updates=None, normalize_advantages=True,
                             gamma=0.99, gae_lambda=0.95, clip_epsilon=0.2, entropy_coefficient=0.01,
-                            value_coefficient=0.5, max_grad_norm=0.5)
+                            value_coefficient=0.5, max_grad_norm=0.5, clip_decay=False,
+                            bootstrap_truncated=True)  # PureJaxRL's constant clip; truncation bootstrapped
 TARGET_RETURN = 475.0
 WINDOW = 10  # updates (5,120 frames) of finished training episodes averaged per point
 EVALUATION_ENVS = 32

@@ -729,6 +729,8 @@ class Trainer:
             params, opt_state = carry
             minibatch, hidden = minibatch
             grads, metrics = gradient(params, minibatch, hidden, clip)
+            # Before clipping to max_grad_norm: how much of each step the clip keeps is max_grad_norm / this.
+            metrics = {**metrics, "gradient_norm": optax.global_norm(grads)}
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
             return (optax.apply_updates(params, updates), opt_state), metrics
 

@@ -217,7 +217,8 @@ def test_truncation_bootstrap_learns_the_infinite_horizon_value(final_observatio
     gamma, horizon = 0.9, 10
     env = ConstantRewardEnv(horizon, final_observation=final_observation, ending=ending)
     config = PPOConfig(num_envs=4, num_steps=20, total_frames=4 * 20 * 150, update_epochs=4, num_minibatches=2,
-                       learning_rate=1e-2, learning_rate_decay_updates=0, gamma=gamma, max_grad_norm=10.0)
+                       learning_rate=1e-2, learning_rate_decay_updates=0, gamma=gamma, max_grad_norm=10.0,
+                       bootstrap_truncated=True)
     trainer = make_trainer(config, env, None, MLPActorCritic(2, hidden_sizes=(8,)))
     runner_state, metrics = trainer.train(jax.random.key(0))
     value = _value_of_ones(trainer, runner_state)
@@ -307,8 +308,8 @@ def test_episode_metrics_and_info_keys():
     assert int(metrics["episodes_done"][0]) == 0 and int(metrics["episodes_done"][1]) == 2
     assert float(metrics["episode_return"][1]) == 15.0
     expected_keys = {"total_loss", "value_loss", "policy_loss", "entropy", "approx_kl", "clip_fraction",
-                     "learning_rate", "mean_reward", "episodes_done", "episode_return", "episode_length", "frames",
-                     "time_at_step"}
+                     "gradient_norm", "learning_rate", "clip_range", "mean_reward", "episodes_done", "episode_return",
+                     "episode_length", "frames", "time_at_step"}
     assert set(metrics) == expected_keys
     with pytest.raises(ValueError, match="not_there"):
         make_trainer(config, env, None, MLPActorCritic(2), info_keys=("not_there",)).train(jax.random.key(0))
@@ -540,7 +541,8 @@ def test_learning_rate_schedules():
 CARTPOLE_CONFIG = PPOConfig(num_envs=4, num_steps=128, total_frames=500_000, update_epochs=4, num_minibatches=4,
                             learning_rate=2.5e-4, learning_rate_decay_updates=None, normalize_advantages=True,
                             gamma=0.99, gae_lambda=0.95, clip_epsilon=0.2, entropy_coefficient=0.01,
-                            value_coefficient=0.5, max_grad_norm=0.5)
+                            value_coefficient=0.5, max_grad_norm=0.5, clip_decay=False,
+                            bootstrap_truncated=True)  # PureJaxRL's constant clip; truncation bootstrapped
 
 
 def test_cartpole_reaches_475():
