@@ -24,7 +24,7 @@ from pathlib import Path
 
 from jaxcam import episodes as episode_module
 from jaxcam.agents import CAMERA_POLICIES, Agent
-from jaxcam.config import FOUND_RULES, AgentConfig
+from jaxcam.config import FOUND_RULES, PLANNER_FOUND_RULE, AgentConfig
 from jaxcam.evaluate import DEFAULT_SEEDS, episode_set_for, evaluate_agent, write_results
 from jaxcam.viz import curves_figure
 
@@ -40,8 +40,9 @@ def main(argv=None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS))
     parser.add_argument("--num-episodes", type=int, default=None)
     parser.add_argument("--batch-size", type=int, default=5000)
-    parser.add_argument("--found-rule", default="oracle", choices=FOUND_RULES,
-                        help="who calls FOUND: oracle (the paper) or agent (the reference code's planners)")
+    parser.add_argument("--found-rule", default=PLANNER_FOUND_RULE, choices=FOUND_RULES,
+                        help="who calls FOUND: oracle (the paper's text) or agent (the reference code's planners) "
+                             f"(default {PLANNER_FOUND_RULE})")
     parser.add_argument("--out", required=True)
     parser.add_argument("--resume", action="store_true",
                         help="keep the agents OUT.json already holds for the same episode set and seeds; run the rest")

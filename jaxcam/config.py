@@ -218,6 +218,11 @@ class PlannerConfig:
 
 
 FOUND_RULES = ("oracle", "agent")
+# The FOUND rule of the planner agents' tables and of EXPO training unless told otherwise: the reference code's,
+# whose planners call FOUND themselves (docs/design/environment.md, "Which rule by default", says why). The env's
+# own default (EpisodeConfig.found_rule) stays the paper's oracle, as do the end-to-end agents, whose networks have
+# no FOUND head to train (jaxcam.agents.Agent.found_rule).
+PLANNER_FOUND_RULE = "agent"
 
 
 @dataclass(frozen=True)

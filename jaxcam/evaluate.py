@@ -41,7 +41,7 @@ from jaxcam.agents import (
 )
 from jaxcam.agents.end_to_end import EndToEndConfig, EndToEndEnv, env_config
 from jaxcam.agents.planners import FOUND_TRIGGERS
-from jaxcam.config import EMBODIMENTS, FOUND_RULES, AgentConfig, WorldConfig, require_seeds
+from jaxcam.config import EMBODIMENTS, FOUND_RULES, PLANNER_FOUND_RULE, AgentConfig, WorldConfig, require_seeds
 from jaxcam.registry import FAMILIES, make
 
 METRICS = ("success", "progress", "spl", "ppl", "motor_use")
@@ -75,16 +75,18 @@ def episode_set_for(family: str, split: str, num_goals: int):
 
 
 def build(agent: Agent, family: str, split: str, episode_set, agent_config: AgentConfig, progress: bool = False,
-          observe_rgbd: bool = False, found_rule: str = "oracle", embodiment: str = "grid", noise: dict | None = None,
-          network_config: EndToEndConfig | None = None):
+          observe_rgbd: bool = False, found_rule: str | None = None, embodiment: str = "grid",
+          noise: dict | None = None, network_config: EndToEndConfig | None = None):
     """The env of an agent on an episode set, and its params: one episode per env, no auto-reset,
     the camera reward (so ``camera_return`` means the same for every agent). A planner agent gets
     ``PlannerCameraEnv`` (``agent_config`` is the planner's: a trained camera is scored with the one it
     was trained with; ``four``: the four-camera rig), an end-to-end agent ``EndToEndEnv`` at its network's
     image size (``network_config``, default ``EndToEndConfig()``). ``observe_rgbd`` renders the RGB-D
-    image too (pictures: ``jaxcam.viz``); ``found_rule`` who calls FOUND (``EpisodeConfig.found_rule``);
+    image too (pictures: ``jaxcam.viz``); ``found_rule`` who calls FOUND (``EpisodeConfig.found_rule``; None: the
+    agent's own default, ``Agent.found_rule``);
     ``embodiment`` the move step ("grid" or "mjx", ``EnvConfig.embodiment``); ``noise`` the noise
     options of ``registry.make`` (``registry.NOISE_FIELDS``; None: none)."""
+    found_rule = found_rule or agent.found_rule
     if agent.end_to_end:
         config = env_config(agent.navigation, agent.camera, network_config or EndToEndConfig(),
                             episode_set.num_goals, found_rule=found_rule, reward="camera", auto_reset=False)
@@ -197,17 +199,17 @@ class Evaluator:
 
     def __init__(self, agent: Agent, family: str, split: str, episode_set, num_steps: int | None = None,
                  batch_size: int = 1024, *, agent_config: AgentConfig, camera: CameraPolicy | None = None,
-                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str = "oracle",
+                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str | None = None,
                  embodiment: str = "grid", noise: dict | None = None, network_config: EndToEndConfig | None = None,
                  num_buckets: int = 1):
         self.agent, self.family, self.split, self.episode_set = agent, family, split, episode_set
         self.mesh = mesh if mesh is not None and mesh.devices.size > 1 else None
-        self.found_rule, self.embodiment = found_rule, embodiment
+        self.found_rule, self.embodiment = found_rule or agent.found_rule, embodiment
         self.noise = {name: value for name, value in (noise or {}).items() if value}
         if agent.learned and camera is None:
             raise ValueError(f"{agent.name} is learned: pass its trained policy (python -m jaxcam.evaluate "
                              "--checkpoint RUN_DIR)")
-        self.wrapped, params = build(agent, family, split, episode_set, agent_config, found_rule=found_rule,
+        self.wrapped, params = build(agent, family, split, episode_set, agent_config, found_rule=self.found_rule,
                                           embodiment=embodiment, noise=self.noise, network_config=network_config)
         # Each bucket of scenes of similar size is swept on its own grid (one compilation per
         # bucket); its episodes keep their indices in the set for the keys and the results.
@@ -305,7 +307,7 @@ def summarise(name, family, split, episode_set, seeds, num_steps, records, curve
 def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS,
                    num_steps: int | None = None, batch_size: int = 1024, *, agent_config: AgentConfig,
                    camera: CameraPolicy | None = None, progress: bool = True, name: str | None = None,
-                   mesh=None, found_rule: str = "oracle", embodiment: str = "grid", noise: dict | None = None,
+                   mesh=None, found_rule: str | None = None, embodiment: str = "grid", noise: dict | None = None,
                    network_config: EndToEndConfig | None = None, num_buckets: int = 1) -> dict:
     """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict.
     ``num_steps`` None: the step budget of the env's world config. ``mesh``
@@ -409,10 +411,11 @@ def parse_arguments(argv=None):
     parser.add_argument("--batch-size", type=int, default=1024, help="envs per compiled chunk (default 1024)")
     parser.add_argument("--devices", type=int, default=None,
                         help="local devices to spread each chunk's episodes over (default: all)")
-    parser.add_argument("--found-rule", default="oracle", choices=FOUND_RULES,
-                        help="who calls FOUND: oracle (automatic within 1.5 m, the paper) or agent (the planner "
-                             "calls it once its path to the seen goal is under 0.4 m; a call farther than 1.5 m "
-                             "fails the episode; the reference code) (default oracle)")
+    parser.add_argument("--found-rule", default=None, choices=FOUND_RULES,
+                        help="who calls FOUND: oracle (automatic within 1.5 m, the paper's text) or agent (the "
+                             "planner calls it: path to the seen goal under 0.4 m, planning failed or 5 collisions "
+                             "in a row; a call farther than 1.5 m fails the episode; the reference code) (default: "
+                             f"{PLANNER_FOUND_RULE} for planner agents, oracle for end-to-end ones)")
     parser.add_argument("--embodiment", default="grid", choices=EMBODIMENTS,
                         help="the move step: grid (exact grid kinematics, the default) or mjx (a MuJoCo-MJX base "
                              "with a panning camera; needs pip install jaxcam[mjx]; reports the camera motor's energy)")

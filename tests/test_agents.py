@@ -357,6 +357,16 @@ def test_spin_turns_left_in_the_world_whatever_the_body_does():
         assert int(camera_action("spin", _input(2, upcoming, -0.8), state, 30.0, AgentConfig())[0]) == TURN_CAMERA_LEFT
 
 
+def test_planner_agents_call_found_themselves_by_default_and_end_to_end_ones_do_not():
+    from jaxcam.training import TrainConfig
+
+    assert Agent.parse("occant+heuristic").found_rule == "agent" and Agent.parse("fbe+expo").found_rule == "agent"
+    assert Agent.parse("multion+expo").found_rule == "oracle"
+    assert TrainConfig().episode_found_rule == "agent"
+    assert TrainConfig.flat(agent="ddppo+fixed").episode_found_rule == "oracle"
+    assert TrainConfig.flat(found_rule="oracle").episode_found_rule == "oracle"
+
+
 def test_unknown_names_are_clear_errors():
     with pytest.raises(ValueError, match="navigation policy"):
         Agent.parse("astar+fixed")
@@ -396,9 +406,11 @@ def test_cli_scores_an_agent_and_writes_tables(tmp_path, capsys):
     assert code == 0
     assert "oracle+fixed" in out.with_suffix(".md").read_text()
     result = json.loads(out.with_suffix(".json").read_text())["results"][0]
-    assert result["found_rule"] == "oracle" and len(result["per_episode"]["spl"]) == 4
-    # The reference's goal rule, by name on the command line and in the table's header.
+    # A planner agent's default is the reference's goal rule, and the table's header says so.
+    assert result["found_rule"] == "agent" and len(result["per_episode"]["spl"]) == 4
+    assert "FOUND by the agent rule" in out.with_suffix(".md").read_text()
+    # The paper's oracle rule, by name on the command line and in the table's header.
     code = evaluate.main(["--agents", "oracle+fixed", "--family", "transfer", "--num-goals", "1", "--num-episodes",
                           "4", "--seeds", "0", "--steps", "120", "--out", str(out), "--no-progress",
-                          "--found-rule", "agent"])
-    assert code == 0 and "FOUND by the agent rule" in out.with_suffix(".md").read_text()
+                          "--found-rule", "oracle"])
+    assert code == 0 and "FOUND by the oracle rule" in out.with_suffix(".md").read_text()

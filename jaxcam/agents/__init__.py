@@ -22,6 +22,7 @@ from jaxcam.agents.cameras import (
 from jaxcam.agents.end_to_end import END_TO_END_CAMERAS, END_TO_END_NAVIGATION, FOUR_CAMERAS
 from jaxcam.agents.planners import MAPPER_OF, NAVIGATION_POLICIES, PlannerState, plan
 from jaxcam.agents.wrapper import PlannerCameraEnv, PlannerEnvState
+from jaxcam.config import PLANNER_FOUND_RULE
 
 LEARNED_CAMERAS = ("expo",)
 PLANNER_CAMERAS = CAMERA_POLICIES + (FOUR_CAMERAS,) + LEARNED_CAMERAS
@@ -63,6 +64,12 @@ class Agent:
     @property
     def four_cameras(self) -> bool:
         return self.camera == FOUR_CAMERAS
+
+    @property
+    def found_rule(self) -> str:
+        """Who calls FOUND when no rule is asked for: the planner itself for planner agents
+        (``config.PLANNER_FOUND_RULE``, the reference code's), the oracle for end-to-end ones."""
+        return "oracle" if self.end_to_end else PLANNER_FOUND_RULE
 
     @property
     def rule_camera(self) -> str:

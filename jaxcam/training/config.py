@@ -56,10 +56,11 @@ class TrainConfig:
     training_step_budget: int = 2500
     """Steps of a training episode before it is truncated (ref multinav_mp3d.yaml MAX_EPISODE_STEPS; only the
     reference's evaluation command sets 500). Evaluations, periodic and final, keep WorldConfig.step_budget (500)."""
-    found_rule: str = "oracle"
+    found_rule: str | None = None
     """Who calls FOUND in the training episodes (EpisodeConfig.found_rule): oracle (within 1.5 m, the paper's
-    text) or agent (the planner calls it, the reference code; a call beyond 1.5 m fails the episode). The final
-    and periodic evaluations use the same rule."""
+    text) or agent (the planner calls it, the reference code; a call beyond 1.5 m fails the episode); default:
+    agent for a planner + expo (config.PLANNER_FOUND_RULE), oracle for the end-to-end agents. The final and
+    periodic evaluations use the same rule."""
     num_buckets: int = 1
     """Scene buckets of similar size, each stepped on a grid its size (jaxcam.buckets; 1: one padded bank). The
     envs are dealt in proportion to the buckets' episodes; episodes and auto-reset stay as on the padded bank. The
@@ -161,8 +162,8 @@ class TrainConfig:
         _require(self.num_train_episodes >= 1, f"--num-train-episodes must be >= 1, got {self.num_train_episodes}")
         _require(self.training_step_budget >= 1,
                  f"--training-step-budget must be >= 1 steps, got {self.training_step_budget}")
-        _require(self.found_rule in FOUND_RULES, f"--found-rule must be one of {', '.join(FOUND_RULES)}, got "
-                                                 f"{self.found_rule!r}")
+        _require(self.found_rule in (None, *FOUND_RULES), f"--found-rule must be one of {', '.join(FOUND_RULES)}, "
+                                                          f"got {self.found_rule!r}")
         _require(self.num_seeds >= 1, f"--num-seeds must be >= 1, got {self.num_seeds}")
         require_seeds((self.seed, self.seed + self.num_seeds - 1), "--seed (and --seed + --num-seeds - 1)")
         require_seeds(self.final_eval_seeds, "--final-eval-seeds")
@@ -187,6 +188,11 @@ class TrainConfig:
         self.agents.validate()
         self.end_to_end.validate()
         return self
+
+    @property
+    def episode_found_rule(self) -> str:
+        """The FOUND rule the run's episodes use: --found-rule, or the agent's default (``Agent.found_rule``)."""
+        return self.found_rule or self.parsed_agent.found_rule
 
     @property
     def seeds(self) -> tuple[int, ...]:

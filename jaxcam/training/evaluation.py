@@ -36,7 +36,7 @@ def periodic_evaluator(config: TrainConfig, setup):
     evaluator = evaluate.Evaluator(agent, "houseexpo", "val", episode_set, batch_size=config.eval_batch_size,
                                    agent_config=config.agents, camera=policy_of(setup.network),
                                    progress=False, mesh=setup.mesh, network_config=config.end_to_end,
-                                   num_buckets=config.num_buckets, found_rule=config.found_rule)
+                                   num_buckets=config.num_buckets, found_rule=config.episode_found_rule)
     return lambda params: scores(evaluator((0,), camera_params=params))
 
 
@@ -108,14 +108,15 @@ def final_evaluator(config: TrainConfig, agent, camera, mesh, family: str, episo
     """The compiled evaluation of one family's test set, built once per process: the seeds of a
     several-seed run are scored one after another by the same program (the weights are traced)."""
     key = (agent.name, family, episode_set.fingerprint(), config.eval_batch_size, config.network, config.end_to_end,
-           config.progress, None if mesh is None else mesh.devices.size, config.num_buckets, config.found_rule)
+           config.progress, None if mesh is None else mesh.devices.size, config.num_buckets, config.episode_found_rule)
     if key not in _FINAL_EVALUATORS:
         _FINAL_EVALUATORS[key] = evaluate.Evaluator(agent, family, "test", episode_set,
                                                     batch_size=config.eval_batch_size,
                                                     agent_config=config.agents, camera=camera,
                                                     progress=config.progress, mesh=mesh,
                                                     network_config=config.end_to_end,
-                                                    num_buckets=config.num_buckets, found_rule=config.found_rule)
+                                                    num_buckets=config.num_buckets,
+                                                    found_rule=config.episode_found_rule)
     return _FINAL_EVALUATORS[key]
 
 

@@ -80,10 +80,10 @@ def training_env(config: TrainConfig):
                   **config.reward_scales())
     if agent.end_to_end:
         environment = env_config(agent.navigation, agent.camera, config.end_to_end, config.num_goals,
-                                 found_rule=config.found_rule)
+                                 found_rule=config.episode_found_rule)
     else:
         environment = EnvConfig(core=CoreConfig(map=MapConfig(mapper=MAPPER_OF[agent.navigation])),
-                                episode=EpisodeConfig(num_goals=config.num_goals, found_rule=config.found_rule),
+                                episode=EpisodeConfig(num_goals=config.num_goals, found_rule=config.episode_found_rule),
                                 auto_reset=True, reward="camera")
     # Training episodes run longer than evaluation ones (TrainConfig.training_step_budget; ref).
     world = dataclasses.replace(environment.core.world, step_budget=config.training_step_budget)
