@@ -686,7 +686,7 @@ class Trainer:
         if not config.clip_decay:
             return jnp.float32(config.clip_epsilon)
         rate = self.learning_rate(update_index * self.steps_per_update) / config.learning_rate
-        return (config.clip_epsilon * rate).astype(jnp.float32)
+        return jnp.asarray(config.clip_epsilon * rate, jnp.float32)
 
     def _loss(self, params, minibatch: Batch, initial_hidden, clip):
         config = self.config
