@@ -2,7 +2,7 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
-#     benchbuckettrain bucketcurve tables large headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb
+#     benchbuckettrain bucketcurve tables large headroom benchseeds benchmjx robustness train benche2e e2e tableb
 #     (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
@@ -58,14 +58,16 @@ run_stage() {
       stage "${BENCH_LIMIT:-240}" python -m benchmarks.train --batches ${BENCHTRAIN_BATCHES:-128 1024} \
         --num-train-episodes 64 ${BENCHTRAIN_ARGS:-} ;;
     tables)
-      stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family houseexpo --resume \
-        --out experiments/results/table3_houseexpo
-      stage "${TRANSFER_LIMIT:-110}" python -m experiments.planner_table --family transfer --resume \
-        --out experiments/results/table3_transfer ;;
+      # Table 3 under the default goal rule (the agent calls FOUND, config.PLANNER_FOUND_RULE); the committed
+      # table3_houseexpo / table3_transfer are the oracle rule's and stay as they are.
+      stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family houseexpo --found-rule agent --resume \
+        --out experiments/results/table3_houseexpo_agent_rule
+      stage "${TRANSFER_LIMIT:-110}" python -m experiments.planner_table --family transfer --found-rule agent --resume \
+        --out experiments/results/table3_transfer_agent_rule ;;
     large)
       # The harder test condition (the large procedural family, docs/design/scenes.md).
-      stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family large --resume \
-        --out experiments/results/table3_large ;;
+      stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family large --found-rule agent --resume \
+        --out experiments/results/table3_large_agent_rule ;;
     train)
       for name in ${TRAIN_RUNS:-expo-occant expo-fbe}; do
         in_background train_run "$name"
@@ -83,11 +85,6 @@ run_stage() {
       stage "${HEADROOM_LIMIT:-150}" python -m experiments.planner_table --family houseexpo --seeds 0 \
         --agents occant+fixed occant+heuristic occant+swing occant+spin occant+random \
         --out experiments/results/table3_houseexpo_per_episode ;;
-    foundrule)
-      # The reference's goal rule: the planner calls FOUND (EpisodeConfig.found_rule "agent").
-      stage "${FOUNDRULE_LIMIT:-120}" python -m experiments.planner_table --family houseexpo --seeds 0 \
-        --found-rule agent --agents oracle+fixed occant+fixed occant+heuristic \
-        --out experiments/results/table3_houseexpo_reference_found ;;
     benchseeds)
       # What N training seeds side by side cost against one (seed_cost), at the paper's 36 envs.
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.train --batches 36 --num-seeds 1 3 --num-train-episodes 64 ;;
@@ -130,7 +127,7 @@ run_stage() {
         --num-buckets 1 3
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
         --top 25 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, benchbuckettrain, bucketcurve, tables, large, headroom, foundrule," \
+    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, benchbuckettrain, bucketcurve, tables, large, headroom," \
       "benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from jaxcam import episodes as episode_module
 from jaxcam.agents import Agent
-from jaxcam.config import AgentConfig
+from jaxcam.config import FOUND_RULES, PLANNER_FOUND_RULE, AgentConfig
 from jaxcam.evaluate import DEFAULT_SEEDS, condition, episode_set_for, evaluate_agent, write_results
 
 SETTINGS = ("grid", "actuation", "depth", "pose", "mjx")
@@ -63,6 +63,9 @@ def main(argv=None) -> int:
     parser.add_argument("--num-episodes", type=int, default=None)
     parser.add_argument("--steps", type=int, default=None, help="step budget (default: the world's, 500)")
     parser.add_argument("--batch-size", type=int, default=5000)
+    parser.add_argument("--found-rule", default=PLANNER_FOUND_RULE, choices=FOUND_RULES,
+                        help=f"who calls FOUND: oracle (the paper's text) or agent (the reference code's planners) "
+                             f"(default {PLANNER_FOUND_RULE})")
     parser.add_argument("--out", required=True)
     parser.add_argument("--resume", action="store_true", help="keep the rows OUT.json already holds")
     arguments = parser.parse_args(argv)
@@ -89,7 +92,8 @@ def main(argv=None) -> int:
     summaries = []
     if arguments.resume and out.with_suffix(".json").exists():
         summaries = [s for s in json.loads(out.with_suffix(".json").read_text())["results"]
-                     if s["episode_set"] == episode_set.fingerprint() and s["seeds"] == list(arguments.seeds)]
+                     if s["episode_set"] == episode_set.fingerprint() and s["seeds"] == list(arguments.seeds)
+                     and s.get("found_rule", "oracle") == arguments.found_rule]
     done = {(s["agent"], condition(s)) for s in summaries}
     for setting in arguments.settings:
         embodiment, noise = setting_options(setting, arguments)
@@ -101,7 +105,7 @@ def main(argv=None) -> int:
             summary = evaluate_agent(agent, arguments.family, arguments.split, episode_set, tuple(arguments.seeds),
                                      arguments.steps, arguments.batch_size, agent_config=AgentConfig(),
                                      camera=camera if agent.learned else None, name=name, progress=False,
-                                     embodiment=embodiment, noise=noise)
+                                     embodiment=embodiment, noise=noise, found_rule=arguments.found_rule)
             # Every row names its setting, the noiseless grid ones too.
             summary.setdefault("embodiment", embodiment)
             summary.setdefault("noise", {})
