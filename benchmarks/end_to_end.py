@@ -30,7 +30,7 @@ import jax.numpy as jnp
 
 from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled, time_training_chunks
 from jaxcam import sensors
-from jaxcam.episodes import cell_centres
+from jaxcam.kinematics import cell_centres
 from jaxcam.ppo import PPOConfig, seed_slice
 from jaxcam.training import TrainConfig, build, initial_runner_state
 

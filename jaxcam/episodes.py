@@ -27,6 +27,9 @@ from flax import struct
 
 from jaxcam import geodesic
 from jaxcam.config import EpisodeConfig
+from jaxcam.kinematics import cell_centres  # jaxcam.env still imports it from here
+from jaxcam.progress import progress_bar
+from jaxcam.scenes.families import FAMILIES, SPLITS
 
 EPISODE_FORMAT_VERSION = 1
 
@@ -80,15 +83,13 @@ class EpisodeSet:
     def origin(self) -> str | None:
         """"FAMILY/SPLIT" of the scenes the set was made on, when its description (the shipped sets')
         or its scene names (procedural scenes are named FAMILY/SPLIT/SEED) tell; else None."""
-        from jaxcam.registry import FAMILIES  # registry imports this module
-
         words = self.description.split()
         candidates = [words[0]] if words else []
         if self.scene_names and self.scene_names[0].count("/") == 2:
             candidates.append(self.scene_names[0].rsplit("/", 1)[0])
         for candidate in candidates:
             parts = candidate.split("/")
-            if len(parts) == 2 and parts[0] in FAMILIES and parts[1] in ("train", "val", "test"):
+            if len(parts) == 2 and parts[0] in FAMILIES and parts[1] in SPLITS:
                 return candidate
         return None
 
@@ -217,12 +218,6 @@ def _goal_fields_batch(navigable_bank, scene_index, goal_cells, cell_size):
     return jax.vmap(fields)(navigable_bank[scene_index], goal_cells)
 
 
-def cell_centres(cells, cell_size):
-    """(x, y) metres of the centres of (row, col) cells."""
-    cells = jnp.asarray(cells, jnp.float32)
-    return jnp.stack([(cells[..., 1] + 0.5) * cell_size, (cells[..., 0] + 0.5) * cell_size], axis=-1)
-
-
 def sample_episodes(
     navigable_bank,
     cell_size: float,
@@ -337,30 +332,6 @@ def make_bank(episode_set: EpisodeSet, fields: np.ndarray) -> EpisodeBank:
 def shipped_set_path(family: str, split: str, num_goals: int) -> Path:
     """Where the evaluation set of a family, split and N lives inside the installed package."""
     return Path(str(resources.files("jaxcam") / "data" / "episodes" / f"{family}-{split}-{num_goals}on.npz"))
-
-
-class _NoProgress:
-    def update(self, count):
-        pass
-
-    def set_postfix(self, **_):
-        pass
-
-    def close(self):
-        pass
-
-
-def progress_bar(total: int, enabled: bool, description: str, unit: str = "ep", initial: int = 0,
-                 unit_scale: bool = False):
-    """A tqdm bar on stderr, or an object with the same methods (update, set_postfix, close)
-    that shows nothing."""
-    if not enabled:
-        return _NoProgress()
-    import sys
-
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, desc=description, unit=unit, unit_scale=unit_scale, file=sys.stderr)
 
 
 def subset(episode_set: EpisodeSet, count: int) -> EpisodeSet:

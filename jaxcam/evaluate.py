@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import buckets, checkpoint, distributed
+from jaxcam import buckets, checkpoint, distributed, progress
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
     CAMERA_POLICIES,
@@ -236,7 +236,7 @@ class Evaluator:
         # results[job] for job = seed position * E + episode index: the order summarise expects.
         parts: list[tuple[np.ndarray, dict, dict]] = []
         start = time.perf_counter()
-        bar = episode_module.progress_bar(len(seeds) * num_episodes, self.progress, self.name, unit="episode")
+        bar = progress.progress_bar(len(seeds) * num_episodes, self.progress, self.name, unit="episode")
         for params, set_indices in zip(self.bucket_params, self.bucket_episodes, strict=True):
             # (seed position, index in the bucket, index in the set) of every job of the bucket
             jobs = [(position, local, int(index)) for position in range(len(seeds))

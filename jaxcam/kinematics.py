@@ -69,6 +69,19 @@ def position_cell(position, cell_size: float, shape) -> jax.Array:
     return jnp.clip(cell, 0, jnp.array(shape, jnp.int32) - 1)
 
 
+def cell_centres(cells, cell_size: float) -> jax.Array:
+    """float32[..., 2] (x, y) metres of the centres of (row, col) cells ``int[..., 2]``: the inverse
+    of ``position_cell`` at a cell's centre."""
+    cells = jnp.asarray(cells, jnp.float32)
+    return jnp.stack([(cells[..., 1] + 0.5) * cell_size, (cells[..., 0] + 0.5) * cell_size], axis=-1)
+
+
+def wrap_angle(angle) -> jax.Array:
+    """Radians wrapped into [-pi, pi): the signed difference of two world directions is
+    ``wrap_angle(a - b)``, its size ``abs(wrap_angle(a - b))`` (in [0, pi])."""
+    return jnp.mod(angle + math.pi, 2.0 * math.pi) - math.pi
+
+
 def relative_camera_heading(pose: Pose, world_config: WorldConfig) -> jax.Array:
     """int32[]: camera heading relative to the body, in [0, heading_count) (the motor's angle)."""
     return jnp.mod(pose.camera_heading - pose.body_heading, world_config.heading_count)

@@ -1,11 +1,8 @@
 """``jaxcam.make``: build an environment and its params from names (gymnax's ``make`` habit).
 
-Scene families (``SceneConfig``): ``houseexpo`` (real plans; train / val / test), ``procgen``
-(procedural houses; train / val / test seeds disjoint) and ``transfer`` (a second, open-plan
-procedural style, test only, for transfer without fine-tuning) and ``large`` (the procgen style
-on a grid four times the area with more rooms and clutter, test only: the harder test
-condition). Episodes come from a saved
-evaluation set (``episode_set=``) or are sampled on the scenes from a seed.
+Scene families (``jaxcam.scenes.families``: ``houseexpo``, ``procgen``, ``transfer``, ``large``; ``FAMILIES``
+is re-exported here). Episodes come from a saved evaluation set (``episode_set=``) or are sampled on the
+scenes from a seed.
 """
 
 from __future__ import annotations
@@ -17,8 +14,9 @@ from jaxcam import episodes as episode_module
 from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig, WorldConfig
 from jaxcam.env import EnvConfig, EnvParams, MultiON
 from jaxcam.scenes import PROCGEN_FAMILIES, SceneBank, houseexpo, make_bank, procgen_split
+from jaxcam.scenes.families import FAMILIES
 
-FAMILIES = ("houseexpo", "procgen", "transfer", "large")  # new families go last: seeds derive from the index
+__all__ = ["FAMILIES", "NOISE_FIELDS", "check_geometry", "load_scenes", "make", "with_noise"]
 DEFAULT_PROCEDURAL_SCENES = 64  # scenes of a procedural split when not told (ours)
 BANK_MULTIPLE = 8  # bank shapes are rounded up to this many cells (ours)
 # The noise options of make(), each a field of the core config part it names (off by default).

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxcam.kinematics import wrap_angle
+
 
 def angle_between(first, second):
     """Unsigned angle in radians, in [0, pi], between two world directions."""
-    difference = jnp.mod(first - second + jnp.pi, 2 * jnp.pi) - jnp.pi
-    return jnp.abs(difference)
+    return jnp.abs(wrap_angle(first - second))
 
 
 def angle_to_point(position, camera_angle, point):

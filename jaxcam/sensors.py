@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxcam.config import CoreConfig, SensorConfig, WorldConfig, field_of_view_radians, heading_radians
-from jaxcam.kinematics import Pose
+from jaxcam.kinematics import Pose, wrap_angle
 
 GOAL_COLOR_NAMES = ("red", "green", "blue", "yellow", "white", "pink", "black", "cyan")
 # uint8[8, 3] RGB, in the order of GOAL_COLOR_NAMES (MultiON's 8 goal colours).
@@ -447,7 +447,7 @@ def object_visibility(occupancy, pose: Pose, object_positions, core_config: Core
     distance = jnp.sqrt(jnp.sum(relative * relative, axis=-1))
     bearing = jnp.arctan2(relative[:, 1], relative[:, 0])
     camera_angle = heading_radians(pose.camera_heading.astype(jnp.float32), world)
-    off_axis = jnp.abs(jnp.mod(bearing - camera_angle + jnp.pi, 2.0 * jnp.pi) - jnp.pi)
+    off_axis = jnp.abs(wrap_angle(bearing - camera_angle))
     in_view = off_axis <= field_of_view_radians(sensor) / 2.0
     in_range = distance <= sensor.max_depth
     count_x, count_y = _crossing_counts(occupancy.shape, world.cell_size, sensor.max_depth)

@@ -16,8 +16,8 @@ import numpy as np
 from jaxcam import sensors
 from jaxcam.agents import Agent
 from jaxcam.config import AgentConfig
-from jaxcam.episodes import cell_centres
 from jaxcam.evaluate import agent_step, build, rule_camera, start_episode
+from jaxcam.kinematics import cell_centres
 
 
 def record_episode(agent: Agent, family: str, split: str, episode_set, episode_index: int = 0, seed: int = 0,

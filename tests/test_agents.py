@@ -16,7 +16,6 @@ from jaxcam.agents import Agent, CameraInput, PlannerCameraEnv, camera_action, i
 from jaxcam.config import AgentConfig, EpisodeConfig
 from jaxcam.env import EnvConfig, EnvParams, MultiON
 from jaxcam.kinematics import FORWARD, KEEP, TURN_CAMERA_LEFT, TURN_CAMERA_RIGHT, TURN_LEFT, TURN_RIGHT
-from jaxcam.scenes import from_ascii, make_bank
 
 HOUSE = """
 ########################
@@ -33,13 +32,8 @@ HOUSE = """
 
 
 @pytest.fixture(scope="module")
-def house():
-    text = "\n".join("".join(ch * 4 for ch in line) for line in HOUSE.strip().splitlines() for _ in range(4))
-    bank = make_bank([from_ascii(text, name="house")])
-    config = EpisodeConfig(num_goals=2)
-    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 6, 1, config,
-                                                   scene_names=bank.names, chunk_size=6)
-    return bank, config, episode_set, fields
+def house(tiny_house):
+    return tiny_house(HOUSE, scale=4, num_episodes=6, seed=1, num_goals=2)
 
 
 def _planner_env(house, navigation, mapper, found_rule="oracle", agent_config=None):
@@ -135,19 +129,16 @@ def _agent_rule_rollout(navigation: str, steps: int):
 @pytest.mark.parametrize("navigation", ["fbe", "occant"])
 @settings(max_examples=2, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
-def test_agent_rule_calls_found_on_a_short_path_only_near_the_goal_and_plans_each_goal_afresh(house, navigation,
-                                                                                                 seed):
+def test_agent_rule_calls_found_on_a_short_path_only_near_the_goal_and_plans_each_goal_afresh(tiny_house,
+                                                                                                 navigation, seed):
     """Over random episodes, every rule camera: a FOUND the planner calls because its path is
     short is never farther than 1.5 m from the goal, and once a goal is found the agent never
     follows that goal's field again (the old planner kept it when the next goal had been seen,
     stood at distance 0 on it and called a false FOUND at once)."""
     from jaxcam.agents.planners import NO_GOAL, PATH_SHORT
 
-    bank, _, _, _ = house
-    config = EpisodeConfig(num_goals=2)
-    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 4, seed, config,
-                                                   scene_names=bank.names, chunk_size=4)
-    params = EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields))
+    other = tiny_house(HOUSE, scale=4, num_episodes=4, seed=seed, num_goals=2)
+    episode_set, params = other.episode_set, other.params
     count = len(RULE_CAMERAS) * episode_set.num_episodes
     episode_index = jnp.tile(jnp.arange(episode_set.num_episodes, dtype=jnp.int32), len(RULE_CAMERAS))
     camera_index = jnp.repeat(jnp.arange(len(RULE_CAMERAS), dtype=jnp.int32), episode_set.num_episodes)

@@ -22,11 +22,9 @@ from jaxcam.agents.end_to_end import (
     parameter_template,
 )
 from jaxcam.agents.networks import ExpoConfig, count_parameters
-from jaxcam.config import EpisodeConfig
 from jaxcam.env import EnvParams, MultiON
-from jaxcam.episodes import cell_centres
+from jaxcam.kinematics import cell_centres
 from jaxcam.ppo import PPOConfig, make_trainer
-from jaxcam.scenes import from_ascii, make_bank
 
 # A corridor 9.6 m long: goals 3.5 to 6 m away need 8 or more FORWARD steps toward them, which a
 # random policy rarely strings together within the short training episodes.
@@ -44,12 +42,10 @@ TINY_CAMERA = ExpoConfig(hidden_size=6, map_channels=(2, 2, 2), map_features=8, 
 
 
 @pytest.fixture(scope="module")
-def params():
-    text = "\n".join("".join(ch * 3 for ch in line) for line in ROOM.strip().splitlines() for _ in range(3))
-    bank = make_bank([from_ascii(text, name="room")])
-    config = EpisodeConfig(num_goals=1, min_leg_distance=3.5, max_leg_distance=6.0)
-    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 8, 0, config,
-                                                   scene_names=bank.names, chunk_size=8)
+def params(tiny_house):
+    house = tiny_house(ROOM, scale=3, name="room", num_episodes=8, num_goals=1, min_leg_distance=3.5,
+                       max_leg_distance=6.0)
+    bank, episode_set, fields = house.bank, house.episode_set, house.fields
     # Every episode starts facing its goal down the corridor: FORWARD then earns about 0.25 a step and a
     # random policy little, so a few thousand frames of PPO show whether a variant learns at all.
     goal = cell_centres(episode_set.goal_cells[:, 0], bank.cell_size)

@@ -1,6 +1,7 @@
 """The MultiON environment: gymnax-style API, episode rules, auto-reset and retracing."""
 
 import dataclasses
+import functools
 
 import chex
 import jax
@@ -10,7 +11,7 @@ import pytest
 
 from jaxcam import episodes, kinematics
 from jaxcam.config import EpisodeConfig, heading_radians
-from jaxcam.env import EnvConfig, EnvParams, MultiON
+from jaxcam.env import EnvConfig, MultiON
 from jaxcam.scenes import from_ascii, make_bank
 
 ROOMS = """
@@ -32,19 +33,22 @@ ROOMS = """
 """
 
 
-def _params(num_goals=2, num_episodes=8, seed=0, min_leg=0.6, scale=3):
-    # Each ASCII cell becomes scale x scale grid cells, so the rooms are a few metres wide.
-    text = "\n".join("".join(ch * scale for ch in line) for line in ROOMS.strip().splitlines() for _ in range(scale))
-    bank = make_bank([from_ascii(text, name="rooms")])
-    config = EpisodeConfig(num_goals=num_goals, min_leg_distance=min_leg)
-    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, num_episodes, seed, config,
-                                                   scene_names=bank.names, chunk_size=8)
-    return EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields)), config, episode_set
+@pytest.fixture(scope="module")
+def rooms(tiny_house):
+    """``rooms(num_goals=2)``: (params, episode config, episode set) of 8 episodes on ROOMS, each grid cell
+    of the plan 3 x 3 cells (rooms a few metres wide), sampled once per goal count."""
+
+    @functools.cache
+    def of(num_goals=2):
+        house = tiny_house(ROOMS, scale=3, name="rooms", num_episodes=8, num_goals=num_goals, min_leg_distance=0.6)
+        return house.params, house.episode_config, house.episode_set
+
+    return of
 
 
 @pytest.fixture(scope="module")
-def setting():
-    params, episode_config, episode_set = _params()
+def setting(rooms):
+    params, episode_config, episode_set = rooms()
     env = MultiON(EnvConfig(episode=episode_config, observe_rgbd=True, observe_object_map=True))
     return env, params, episode_set
 
@@ -102,12 +106,12 @@ def test_vmapped_step_equals_per_env(setting, jitted_step):
         chex.assert_trees_all_close(jax.tree_util.tree_map(lambda x, i=index: x[i], batched), single, atol=1e-5)
 
 
-def test_found_switches_goal_and_finishing_terminates():
-    params, episode_config, _ = _params(num_goals=2)
+def test_found_switches_goal_and_finishing_terminates(rooms):
+    params, episode_config, _ = rooms(num_goals=2)
     env = MultiON(EnvConfig(episode=episode_config, auto_reset=False))
     _, state = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
     step = jax.jit(env.step)
-    goals = episodes.cell_centres(params.episodes.goal_cells[0], params.scenes.cell_size)
+    goals = kinematics.cell_centres(params.episodes.goal_cells[0], params.scenes.cell_size)
     # Teleport next to goal 1: the move (a turn) is scored at the new pose.
     state = state.replace(pose=state.pose.replace(position=goals[0]))
     _, state, reward, terminated, truncated, info = step(jax.random.PRNGKey(1), state,
@@ -122,8 +126,8 @@ def test_found_switches_goal_and_finishing_terminates():
     assert float(info["navigation_reward"]) > 5.9
 
 
-def test_budget_truncates_and_auto_reset_starts_a_fresh_episode():
-    params, episode_config, _ = _params(num_goals=1)
+def test_budget_truncates_and_auto_reset_starts_a_fresh_episode(rooms):
+    params, episode_config, _ = rooms(num_goals=1)
     env = MultiON(EnvConfig(episode=episode_config))
     _, state = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
     state = state.replace(time=jnp.int32(env.config.core.world.step_budget - 1))
@@ -137,8 +141,8 @@ def test_budget_truncates_and_auto_reset_starts_a_fresh_episode():
     assert 0 < float(new_state.explored_area) < float(state.explored_area) + 100
 
 
-def test_saved_episode_set_reloads_identically(tmp_path):
-    _, _, episode_set = _params()
+def test_saved_episode_set_reloads_identically(tmp_path, rooms):
+    _, _, episode_set = rooms()
     path = episode_set.save(tmp_path / "set.npz")
     loaded = episodes.EpisodeSet.load(path)
     assert loaded.fingerprint() == episode_set.fingerprint()
@@ -147,8 +151,8 @@ def test_saved_episode_set_reloads_identically(tmp_path):
     assert loaded.scene_names == episode_set.scene_names and loaded.grid_shape == episode_set.grid_shape
 
 
-def test_episode_set_for_another_setting_is_refused(tmp_path):
-    _, _, episode_set = _params(num_goals=2)
+def test_episode_set_for_another_setting_is_refused(tmp_path, rooms):
+    _, _, episode_set = rooms(num_goals=2)
     with pytest.raises(ValueError, match="2 goals"):
         episode_set.check_compatible(3, episode_set.grid_shape, episode_set.cell_size)
     with pytest.raises(ValueError, match="grid"):
@@ -158,8 +162,8 @@ def test_episode_set_for_another_setting_is_refused(tmp_path):
         episodes.EpisodeSet.load(tmp_path / "bad.npz")
 
 
-def test_episodes_obey_the_leg_rule():
-    params, episode_config, episode_set = _params(num_goals=2, num_episodes=8)
+def test_episodes_obey_the_leg_rule(rooms):
+    params, episode_config, episode_set = rooms(num_goals=2)
     legs = episode_set.leg_distances
     assert np.all(legs >= episode_config.min_leg_distance) and np.all(legs <= episode_config.max_leg_distance)
     navigable = np.asarray(params.scenes.navigable[0])
@@ -230,14 +234,14 @@ def test_still_camera_earns_nothing_from_the_heuristic_term_when_its_target_chan
             assert not np.allclose(np.asarray(previous_target), np.asarray(state.heuristic.target_point))
 
 
-def test_agent_found_rule_needs_the_call_and_a_wrong_call_fails_the_episode():
-    params, episode_config, _ = _params(num_goals=2)
+def test_agent_found_rule_needs_the_call_and_a_wrong_call_fails_the_episode(rooms):
+    params, episode_config, _ = rooms(num_goals=2)
     env = MultiON(EnvConfig(episode=dataclasses.replace(episode_config, found_rule="agent"), auto_reset=False))
     assert env.num_actions == (4, 3)
     _, start = jax.jit(env.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
     start = _after_opening(env, start)
     step = jax.jit(env.step)
-    goals = episodes.cell_centres(params.episodes.goal_cells[0], params.scenes.cell_size)
+    goals = kinematics.cell_centres(params.episodes.goal_cells[0], params.scenes.cell_size)
     near_goal = start.replace(pose=start.pose.replace(position=goals[0]))
     # Next to the goal without the call: nothing is found.
     _, state, _, terminated, _, info = step(jax.random.PRNGKey(1), near_goal, jnp.array([kinematics.TURN_LEFT, 0]),

@@ -14,10 +14,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from jaxcam import episodes, evaluate
-from jaxcam.config import AgentConfig, CoreConfig, EpisodeConfig, MjxConfig, WorldConfig
+from jaxcam import evaluate
+from jaxcam.config import AgentConfig, CoreConfig, MjxConfig, WorldConfig
 from jaxcam.mjx import ExportError, require, scene_mjcf, wall_boxes
-from jaxcam.scenes import from_ascii, houseexpo, make_bank
+from jaxcam.scenes import houseexpo
 from jaxcam.sensors import cast_rays
 
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -186,18 +186,13 @@ ROOM = """
 
 
 @pytest.fixture(scope="module")
-def mjx_env():
+def mjx_env(tiny_house):
     pytest.importorskip("mujoco.mjx")
-    from jaxcam.env import EnvConfig, EnvParams, MultiON
+    from jaxcam.env import EnvConfig, MultiON
 
-    text = "\n".join("".join(ch * 3 for ch in line) for line in ROOM.strip().splitlines() for _ in range(3))
-    bank = make_bank([from_ascii(text, name="room")])
-    config = EpisodeConfig(num_goals=1, min_leg_distance=0.6)
-    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 2, 0, config,
-                                                   scene_names=bank.names, chunk_size=2)
-    env = MultiON(EnvConfig(episode=config, embodiment="mjx", auto_reset=False, reward="camera"))
-    params = EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields),
-                       embodiment=env.embodiment.make_params(bank.occupancy, bank.cell_size))
+    house = tiny_house(ROOM, scale=3, name="room", num_goals=1, min_leg_distance=0.6)
+    env = MultiON(EnvConfig(episode=house.episode_config, embodiment="mjx", auto_reset=False, reward="camera"))
+    params = house.params.replace(embodiment=env.embodiment.make_params(house.bank.occupancy, house.bank.cell_size))
     return env, params
 
 

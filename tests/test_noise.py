@@ -8,12 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxcam import episodes, kinematics, mapping, sensors
-from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig, SensorConfig, WorldConfig
+from jaxcam import kinematics, mapping, sensors
+from jaxcam.config import CoreConfig, MapConfig, SensorConfig, WorldConfig
 from jaxcam.embodiment import GridEmbodiment
-from jaxcam.env import EnvConfig, EnvParams, MultiON
+from jaxcam.env import EnvConfig, MultiON
 from jaxcam.registry import with_noise
-from jaxcam.scenes import from_ascii, make_bank
 
 SAMPLES = 4000  # draws per statistic: the std of a sample std is about 1.1 % of the scale
 
@@ -102,13 +101,9 @@ ROOM = """
 
 
 @pytest.fixture(scope="module")
-def room():
-    text = "\n".join("".join(ch * 3 for ch in line) for line in ROOM.strip().splitlines() for _ in range(3))
-    bank = make_bank([from_ascii(text, name="room")])
-    config = EpisodeConfig(num_goals=1, min_leg_distance=0.6)
-    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 2, 0, config,
-                                                   scene_names=bank.names, chunk_size=2)
-    return EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields)), config
+def room(tiny_house):
+    house = tiny_house(ROOM, scale=3, name="room", num_goals=1, min_leg_distance=0.6)
+    return house.params, house.episode_config
 
 
 def _rollout(room, noise: dict, steps=6):

@@ -572,21 +572,15 @@ HOUSE = """
 
 
 @pytest.mark.slow
-def test_multion_two_heads_runs_with_the_cli_info_keys():
-    from jaxcam import episodes
-    from jaxcam.config import EpisodeConfig
-    from jaxcam.env import EnvConfig, EnvParams, MultiON
-    from jaxcam.scenes import from_ascii, make_bank
+def test_multion_two_heads_runs_with_the_cli_info_keys(tiny_house):
+    from jaxcam.env import EnvConfig, MultiON
 
-    text = "\n".join("".join(ch * 4 for ch in line) for line in HOUSE.strip().splitlines() for _ in range(4))
-    bank = make_bank([from_ascii(text, name="house")])
-    episode_config = EpisodeConfig(num_goals=1)
-    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 4, 0, episode_config,
-                                                   scene_names=bank.names, chunk_size=4)
+    house = tiny_house(HOUSE, scale=4, num_episodes=4, num_goals=1)
+    episode_config = house.episode_config
     core = EnvConfig().core
     core = core.replace(world=core.world.__class__(step_budget=6))  # truncations within the rollout
     env = MultiON(EnvConfig(core=core, episode=episode_config))
-    params = EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields))
+    params = house.params
     info_keys = ("success", "spl", "progress", "ppl", "motor_use")
     config = PPOConfig(num_envs=2, num_steps=8, total_frames=32, num_minibatches=2)
     trainer = make_trainer(config, env, params, MLPActorCritic(action_dimensions(env.action_space(params))),

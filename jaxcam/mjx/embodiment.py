@@ -163,11 +163,6 @@ def with_walls(model, centres, halves):
     )
 
 
-def _wrap(angle):
-    """Radians wrapped to [-pi, pi)."""
-    return jnp.mod(angle + math.pi, 2 * math.pi) - math.pi
-
-
 class MjxEmbodiment:
     """The MJX move step (module docstring); ``EnvConfig.embodiment = "mjx"``."""
 
@@ -192,7 +187,8 @@ class MjxEmbodiment:
     # ------------------------------------------------------------------ the move step
     def initial_body(self, pose: kinematics.Pose, params: MjxParams) -> BodyState:
         yaw = heading_radians(pose.body_heading.astype(jnp.float32), self.world)
-        pan = _wrap(heading_radians((pose.camera_heading - pose.body_heading).astype(jnp.float32), self.world))
+        relative = (pose.camera_heading - pose.body_heading).astype(jnp.float32)
+        pan = kinematics.wrap_angle(heading_radians(relative, self.world))
         qpos = jnp.stack([pose.position[0], pose.position[1], yaw, pan]).astype(jnp.float32)
         return BodyState(qpos=qpos, qvel=jnp.zeros(4, jnp.float32), camera_energy=jnp.zeros((), jnp.float32))
 
@@ -211,10 +207,10 @@ class MjxEmbodiment:
         # Targets are unwrapped around the joint's current angle: the servo takes the short way.
         new_body = heading_radians((pose.body_heading + body_turn).astype(jnp.float32), world)
         new_body = new_body + jnp.where(body_turn != 0, errors[1], 0.0)
-        yaw = body.qpos[YAW] + _wrap(new_body - body.qpos[YAW])
+        yaw = body.qpos[YAW] + kinematics.wrap_angle(new_body - body.qpos[YAW])
         relative = heading_radians((pose.camera_heading + camera_turn - pose.body_heading - body_turn)
                                    .astype(jnp.float32), world)
-        pan = body.qpos[PAN] + _wrap(relative - body.qpos[PAN])
+        pan = body.qpos[PAN] + kinematics.wrap_angle(relative - body.qpos[PAN])
         return jnp.stack([position[0], position[1], yaw, pan]), length
 
     def read_pose(self, qpos) -> kinematics.Pose:

@@ -138,7 +138,7 @@ def scene_mjcf(scene, goal_positions=None, goal_colors=None, *, sensor: SensorCo
                config: MjxConfig = MjxConfig()) -> str:
     """MJCF text of ``scene`` (a ``jaxcam.scenes.Scene``): merged wall boxes, the grid's frame, and the
     goals of an episode where given (``goal_positions`` float[N, 2] metres, e.g.
-    ``episodes.cell_centres(goal_cells, cell_size)``; ``goal_colors`` int[N] indices of GOAL_COLORS).
+    ``kinematics.cell_centres(goal_cells, cell_size)``; ``goal_colors`` int[N] indices of GOAL_COLORS).
     Raises ``ExportError`` for a scene past ``config``'s limits."""
     boxes = wall_boxes(scene.occupancy, config)
     centres, halves = box_geometry(boxes, scene.cell_size, sensor.wall_height)

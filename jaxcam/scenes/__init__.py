@@ -1,6 +1,6 @@
 """Scenes: plan loading (PNG/NPY/ASCII), HouseExpo splits, procedural houses, the device bank.
 
-Families (``SceneConfig``):
+Families (the list: ``families.FAMILIES``; their grids and seeds: ``SceneConfig``):
 
 - ``houseexpo(split, world)``: 100 real plans, 61 train / 18 test / 21 val (fixed hash of the id).
 - ``procgen_split(split, num_scenes, world=world)``: procedural houses; train/val/test seeds are disjoint.
@@ -12,10 +12,10 @@ pads scenes into a ``SceneBank`` on the device that environments index by scene 
 """
 
 from jaxcam.scenes.bank import Bucket, SceneBank, bank_shape, bucket_by_size, make_bank, padded_cell_count
+from jaxcam.scenes.families import FAMILIES, PROCGEN_FAMILIES, SPLITS, TEST_ONLY_FAMILIES, check_family, splits_of
 from jaxcam.scenes.houseexpo import HOUSEEXPO_SPLITS, houseexpo, houseexpo_ids, load_houseexpo_plan
 from jaxcam.scenes.layout import layout_statistics, scene_statistics, summarize
 from jaxcam.scenes.procedural import (
-    PROCGEN_FAMILIES,
     HouseLayout,
     generate_houses,
     procgen,
@@ -25,14 +25,18 @@ from jaxcam.scenes.procedural import (
 from jaxcam.scenes.scene import Scene, downsample, from_ascii, load_plan
 
 __all__ = [
+    "FAMILIES",
     "HOUSEEXPO_SPLITS",
     "PROCGEN_FAMILIES",
+    "SPLITS",
+    "TEST_ONLY_FAMILIES",
     "Bucket",
     "HouseLayout",
     "Scene",
     "SceneBank",
     "bank_shape",
     "bucket_by_size",
+    "check_family",
     "downsample",
     "from_ascii",
     "generate_houses",
@@ -46,6 +50,7 @@ __all__ = [
     "procgen",
     "procgen_split",
     "scene_statistics",
+    "splits_of",
     "split_seeds",
     "summarize",
 ]

@@ -45,9 +45,7 @@ from flax import struct
 from jaxcam.config import ProcgenConfig, SceneConfig, WorldConfig
 from jaxcam.grid import navigable_cells
 from jaxcam.scenes.bank import SceneBank
-
-PROCGEN_FAMILIES = {"procgen": ProcgenConfig(), "transfer": ProcgenConfig.open_plan(), "large": ProcgenConfig.large()}
-TEST_ONLY_FAMILIES = ("transfer", "large")  # families with no train or val split
+from jaxcam.scenes.families import PROCGEN_FAMILIES, TEST_ONLY_FAMILIES
 
 
 class _Cells(NamedTuple):

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import distributed, episodes
+from jaxcam import distributed, progress
 from jaxcam.training import signals
 from jaxcam.training.config import TrainConfig
 from jaxcam.training.evaluation import final_evaluation, periodic_evaluator, write_seed_summary
@@ -78,7 +78,7 @@ def _train(config: TrainConfig, run_dir: RunDirectory, resume: bool, start: floa
     last_checkpoint = done_updates
     next_eval = (done_updates * ppo.batch_size // config.eval_every + 1) * config.eval_every if evaluator else None
     compile_seconds = None
-    bar = episodes.progress_bar(ppo.num_updates * ppo.batch_size, config.progress, "training", unit="frame",
+    bar = progress.progress_bar(ppo.num_updates * ppo.batch_size, config.progress, "training", unit="frame",
                                 initial=done_updates * ppo.batch_size, unit_scale=True)
     chunks = 0
     last_record: dict = {}
