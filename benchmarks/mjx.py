@@ -21,19 +21,17 @@ import os
 import jax
 
 from benchmarks.harness import ResultWriter, device_memory_bytes, time_compiled
-from jaxcam.agents import PlannerCameraEnv
-from jaxcam.config import AgentConfig
-from jaxcam.evaluate import rule_camera
-from jaxcam.registry import make
+from jaxcam.agents import create, rule_camera
+from jaxcam.scenario import ScenarioConfig
 
 COLUMNS = ["benchmark", "embodiment", "num_envs", "grid", "steps_per_second", "us_per_env_step", "compile_seconds",
            "device_memory_mb", "ratio_vs_grid", "load_average"]
 
 
 def build(embodiment: str, family: str, num_scenes: int, num_episodes: int):
-    env, params = make(family=family, split="test", num_scenes=num_scenes, num_episodes=num_episodes,
-                       mapper="anticipated", reward="camera", embodiment=embodiment)
-    return PlannerCameraEnv(env, "occant", AgentConfig()), params
+    """occant's env (auto-reset, as in training) on ``num_episodes`` episodes sampled on the test scenes."""
+    scenario = ScenarioConfig(family=family, split="test", embodiment=embodiment)
+    return create("occant+heuristic", scenario, num_scenes=num_scenes, num_episodes=num_episodes, training=True)
 
 
 def steps_per_second(wrapped, params, num_envs: int, steps: int) -> tuple[float, float]:

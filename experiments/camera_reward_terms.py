@@ -33,11 +33,12 @@ import numpy as np
 
 from jaxcam import episodes as episode_module
 from jaxcam import kinematics
-from jaxcam.agents import Agent
+from jaxcam.agents import Agent, create, rule_camera
 from jaxcam.agents.learned import load_camera_policy
-from jaxcam.config import AgentConfig, WorldConfig
-from jaxcam.evaluate import build, episode_set_for, rule_camera
+from jaxcam.config import WorldConfig
+from jaxcam.evaluate import episode_set_for
 from jaxcam.registry import FAMILIES
+from jaxcam.scenario import ScenarioConfig
 
 CAMERAS = ("fixed", "heuristic", "swing", "random")
 
@@ -161,7 +162,8 @@ def main(argv=None) -> int:
         return 2
     episode_set = episode_module.subset(episode_set, arguments.num_episodes)
     agent = Agent.parse(f"{arguments.navigation}+fixed")
-    wrapped, params = build(agent, arguments.family, arguments.split, episode_set, AgentConfig())
+    scenario = ScenarioConfig(family=arguments.family, split=arguments.split, num_goals=3)
+    wrapped, params = create(agent, scenario, episode_set=episode_set)
     episode_index = jnp.arange(episode_set.num_episodes, dtype=jnp.int32)
     keys = jax.vmap(lambda index: jax.random.fold_in(jax.random.PRNGKey(arguments.seed), index))(episode_index)
     cameras = {name: (rule_camera(name, wrapped.agent_config, wrapped.config.core.world.heading_step_degrees), None)

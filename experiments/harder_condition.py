@@ -23,11 +23,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import episodes as episode_module
-from jaxcam.agents import MAPPER_OF, Agent, PlannerCameraEnv
-from jaxcam.config import AgentConfig, CoreConfig, EpisodeConfig, MapConfig, ProcgenConfig, WorldConfig
-from jaxcam.env import EnvConfig, EnvParams, MultiON
-from jaxcam.evaluate import make_sweep, rule_camera
+from jaxcam.agents import Agent, create, rule_camera
+from jaxcam.config import AgentConfig, ProcgenConfig, WorldConfig
+from jaxcam.evaluate import make_sweep
+from jaxcam.scenario import ScenarioConfig
 from jaxcam.scenes import procgen_split
 
 # (grid side in cells, furniture slots per room, chance a slot holds a piece); the last is ``large``.
@@ -41,13 +40,8 @@ def fixed_camera_row(side: int, pieces: int, probability: float, num_scenes: int
     world = WorldConfig()
     houses = dataclasses.replace(ProcgenConfig(), clutter_pieces_per_room=pieces, clutter_probability=probability)
     scenes = procgen_split("test", num_scenes, side, side, family="large", config=houses, world=world)
-    episode_config = EpisodeConfig(num_goals=3)
-    episode_set, fields = episode_module.sample_episodes(scenes.navigable, scenes.cell_size, num_episodes,
-                                                         SAMPLING_SEED, episode_config, scene_names=scenes.names)
-    config = EnvConfig(core=CoreConfig(map=MapConfig(mapper=MAPPER_OF[agent.navigation])), episode=episode_config,
-                       reward="camera", auto_reset=False).validate()
-    params = EnvParams(scenes=scenes, episodes=episode_module.make_bank(episode_set, fields))
-    wrapped = PlannerCameraEnv(MultiON(config), agent.navigation, AgentConfig())
+    wrapped, params = create(agent, ScenarioConfig(family="large", split="test", num_goals=3), scenes=scenes,
+                             num_episodes=num_episodes, seed=SAMPLING_SEED)
     camera = rule_camera(agent.camera, AgentConfig(), world.heading_step_degrees)
     sweep = make_sweep(wrapped, camera, world.step_budget)
     indices = jnp.arange(num_episodes, dtype=jnp.int32)

@@ -23,9 +23,10 @@ import sys
 from pathlib import Path
 
 from jaxcam import episodes as episode_module
-from jaxcam.agents import CAMERA_POLICIES, Agent
-from jaxcam.config import FOUND_RULES, PLANNER_FOUND_RULE, AgentConfig
+from jaxcam.agents import CAMERA_POLICIES
+from jaxcam.config import FOUND_RULES, PLANNER_FOUND_RULE
 from jaxcam.evaluate import DEFAULT_SEEDS, episode_set_for, evaluate_agent, write_results
+from jaxcam.scenario import ScenarioConfig
 from jaxcam.viz import curves_figure
 
 AGENTS = ["oracle+fixed"] + [f"{navigation}+{camera}" for navigation in ("occant", "fbe") for camera in CAMERA_POLICIES]
@@ -48,6 +49,8 @@ def main(argv=None) -> None:
                         help="keep the agents OUT.json already holds for the same episode set and seeds; run the rest")
     arguments = parser.parse_args(argv)
     command = "python -m experiments.planner_table " + " ".join(sys.argv[1:] if argv is None else argv)
+    scenario = ScenarioConfig(family=arguments.family, split=arguments.split, num_goals=arguments.num_goals,
+                              found_rule=arguments.found_rule).validate()
     episode_set = episode_set_for(arguments.family, arguments.split, arguments.num_goals)
     if arguments.num_episodes:
         episode_set = episode_module.subset(episode_set, arguments.num_episodes)
@@ -69,9 +72,8 @@ def main(argv=None) -> None:
     for name in arguments.agents:
         if name in done:
             continue
-        summary = evaluate_agent(Agent.parse(name), arguments.family, arguments.split, episode_set,
-                                 tuple(arguments.seeds), batch_size=arguments.batch_size, agent_config=AgentConfig(),
-                                 progress=False, found_rule=arguments.found_rule)
+        summary = evaluate_agent(name, scenario, episode_set, tuple(arguments.seeds), batch_size=arguments.batch_size,
+                                 progress=False)
         summaries.append(summary)
         print(json.dumps({k: v for k, v in summary.items() if k != "curves"}), flush=True)
         summaries.sort(key=lambda s: arguments.agents.index(s["agent"]))

@@ -21,10 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxcam.agents import Agent
+from jaxcam.agents import AgentPolicy
 from jaxcam.config import AgentConfig
 from jaxcam.episodes import subset
 from jaxcam.evaluate import Evaluator, episode_set_for
+from jaxcam.scenario import ScenarioConfig
 
 METRICS = ("spl", "success", "progress")
 
@@ -34,8 +35,9 @@ def score(agent_name: str, stride: int, family: str, num_episodes: int, num_goal
     """Per-episode metrics (x 100) of one agent at one planning stride, and the wall time."""
     episode_set = episode_set_for(family, "test", num_goals)
     episode_set = subset(episode_set, min(num_episodes, episode_set.num_episodes))
-    evaluator = Evaluator(Agent.parse(agent_name), family, "test", episode_set, batch_size=batch_size,
-                          agent_config=AgentConfig(planning_stride=stride), progress=False, num_buckets=num_buckets)
+    agent = AgentPolicy.of(agent_name, planner=AgentConfig(planning_stride=stride))
+    evaluator = Evaluator(agent, ScenarioConfig(family=family, split="test", num_goals=num_goals), episode_set,
+                          batch_size=batch_size, progress=False, num_buckets=num_buckets)
     start = time.perf_counter()
     summary = evaluator((0,))
     seconds = time.perf_counter() - start

@@ -26,9 +26,9 @@ import sys
 from pathlib import Path
 
 from jaxcam import episodes as episode_module
-from jaxcam.agents import Agent
-from jaxcam.config import AgentConfig
+from jaxcam.agents import Agent, AgentPolicy, load_agent
 from jaxcam.evaluate import DEFAULT_SEEDS, condition, episode_set_for, evaluate_agent, write_results
+from jaxcam.scenario import ScenarioConfig
 
 SETTINGS = ("grid", "actuation", "depth", "pose", "mjx")
 AGENTS = ("occant+fixed", "occant+heuristic")
@@ -71,13 +71,13 @@ def main(argv=None) -> int:
         episode_set = episode_set_for(arguments.family, arguments.split, arguments.num_goals)
         if arguments.num_episodes:
             episode_set = episode_module.subset(episode_set, arguments.num_episodes)
-        agents = [Agent.parse(name) for name in arguments.agents]
-        camera = None
+        agents = [AgentPolicy.of(name) for name in arguments.agents]
         if arguments.checkpoint:
-            from jaxcam.agents.learned import load_camera_policy
-
-            camera, _ = load_camera_policy(arguments.checkpoint, greedy=False)
-            agents.append(Agent.parse("occant+expo"))
+            trained = load_agent(arguments.checkpoint)
+            if trained.agent != Agent.parse("occant+expo"):
+                raise ValueError(f"{arguments.checkpoint} trained {trained.agent.name}, not occant+expo; pass the "
+                                 "run directory of an occant+expo training")
+            agents.append(trained)
         if "mjx" in arguments.settings:
             from jaxcam.mjx import require
 
@@ -94,14 +94,13 @@ def main(argv=None) -> int:
     for setting in arguments.settings:
         embodiment, noise = setting_options(setting, arguments)
         for agent in agents:
-            name = f"{agent.name} ({Path(arguments.checkpoint).name})" if agent.learned else agent.name
             label = condition({"embodiment": embodiment, "noise": {k: v for k, v in noise.items() if v}})
-            if (name, label) in done:
+            if (agent.name, label) in done:
                 continue
-            summary = evaluate_agent(agent, arguments.family, arguments.split, episode_set, tuple(arguments.seeds),
-                                     arguments.steps, arguments.batch_size, agent_config=AgentConfig(),
-                                     camera=camera if agent.learned else None, name=name, progress=False,
-                                     embodiment=embodiment, noise=noise)
+            scenario = ScenarioConfig(family=arguments.family, split=arguments.split, num_goals=arguments.num_goals,
+                                      embodiment=embodiment, **noise)
+            summary = evaluate_agent(agent, scenario, episode_set, tuple(arguments.seeds), num_steps=arguments.steps,
+                                     batch_size=arguments.batch_size, progress=False)
             # Every row names its setting, the noiseless grid ones too.
             summary.setdefault("embodiment", embodiment)
             summary.setdefault("noise", {})

@@ -10,58 +10,44 @@ Example::
 
     python -m jaxcam.evaluate --agents occant+fixed occant+heuristic --split test --num-goals 3 \\
         --out experiments/results/table3
+
+In code: ``Evaluator(agent, scenario, episode_set)(seeds)`` or ``evaluate_agent(...)``, ``agent`` a rule agent's
+name or a learned one (``jaxcam.agents.load_agent(run_dir)``), ``scenario`` a ``jaxcam.scenario.ScenarioConfig``
+(the options ``--family`` ... ``--pose-noise``, shared with ``python -m jaxcam.train``). Each chunk of envs
+compiles once per shape; meanwhile the bar says "compiling (first chunk, N s so far)", and its rate and time
+left count only the episodes run.
 """
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
+from typing import Annotated
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import tyro
 
 from jaxcam import buckets, checkpoint, distributed, progress
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
-    CAMERA_POLICIES,
-    END_TO_END_CAMERAS,
-    END_TO_END_NAVIGATION,
-    MAPPER_OF,
-    NAVIGATION_POLICIES,
     Agent,
-    CameraInput,
+    AgentPolicy,
     CameraPolicy,
     PlannerCameraEnv,
-    camera_action,
-    initial_camera_state,
+    create,
+    load_agent,
+    rule_camera,  # noqa: F401  (its home is jaxcam.agents.cameras; some callers import it here)
 )
-from jaxcam.agents.end_to_end import EndToEndConfig, EndToEndEnv, env_config
 from jaxcam.agents.planners import FOUND_TRIGGERS
-from jaxcam.config import EMBODIMENTS, FOUND_RULES, PLANNER_FOUND_RULE, AgentConfig, WorldConfig, require_seeds
-from jaxcam.registry import FAMILIES, make
+from jaxcam.config import AgentConfig, WorldConfig, _require, require_seeds
+from jaxcam.scenario import ScenarioConfig
 
 METRICS = ("success", "progress", "spl", "ppl", "motor_use")
-# CLI options of the noise fields (registry.NOISE_FIELDS), shared with experiments.planner_table.
-NOISE_OPTIONS = (
-    ("--forward-noise", "actuation: std in metres of each FORWARD's length error (WorldConfig.forward_noise)"),
-    ("--turn-noise-degrees", "actuation: std in degrees of each step's heading error (WorldConfig.turn_noise_degrees)"),
-    ("--depth-noise", "std in metres of the noise on each depth reading (SensorConfig.depth_noise)"),
-    ("--pose-noise", "std in metres per axis of the mapper's position error (MapConfig.pose_noise)"),
-)
-
-
-def noise_of_arguments(arguments) -> dict:
-    """The noise options of parsed arguments that are on, as ``registry.make`` keywords."""
-    noise = {option[2:].replace("-", "_"): getattr(arguments, option[2:].replace("-", "_"))
-             for option, _ in NOISE_OPTIONS}
-    for name, value in noise.items():
-        if not value >= 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {value}; 0 turns it off")
-    return {name: value for name, value in noise.items() if value > 0}
 DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 
 
@@ -72,47 +58,6 @@ def episode_set_for(family: str, split: str, num_goals: int):
         raise ValueError(f"no shipped episode set for {family}/{split} with N={num_goals}; make one with "
                          "`python -m experiments.make_episode_sets` or pass --episodes PATH")
     return episode_module.EpisodeSet.load(path)
-
-
-def build(agent: Agent, family: str, split: str, episode_set, agent_config: AgentConfig, progress: bool = False,
-          observe_rgbd: bool = False, found_rule: str | None = None, embodiment: str = "grid",
-          noise: dict | None = None, network_config: EndToEndConfig | None = None):
-    """The env of an agent on an episode set, and its params: one episode per env, no auto-reset,
-    the camera reward (so ``camera_return`` means the same for every agent). A planner agent gets
-    ``PlannerCameraEnv`` (``agent_config`` is the planner's: a trained camera is scored with the one it
-    was trained with; ``four``: the four-camera rig), an end-to-end agent ``EndToEndEnv`` at its network's
-    image size (``network_config``, default ``EndToEndConfig()``). ``observe_rgbd`` renders the RGB-D
-    image too (pictures: ``jaxcam.viz``); ``found_rule`` who calls FOUND (``EpisodeConfig.found_rule``; None: the
-    agent's own default, ``Agent.found_rule``);
-    ``embodiment`` the move step ("grid" or "mjx", ``EnvConfig.embodiment``); ``noise`` the noise
-    options of ``registry.make`` (``registry.NOISE_FIELDS``; None: none)."""
-    found_rule = found_rule or agent.found_rule
-    if agent.end_to_end:
-        config = env_config(agent.navigation, agent.camera, network_config or EndToEndConfig(),
-                            episode_set.num_goals, found_rule=found_rule, reward="camera", auto_reset=False)
-        env, params = make(family=family, split=split, episode_set=episode_set, config=config, progress=progress,
-                           embodiment=embodiment, **(noise or {}))
-        return EndToEndEnv(env, agent.camera), params
-    env, params = make(family=family, split=split, num_goals=episode_set.num_goals, mapper=MAPPER_OF[agent.navigation],
-                       episode_set=episode_set, auto_reset=False, reward="camera", progress=progress,
-                       observe_rgbd=observe_rgbd, found_rule=found_rule, four_cameras=agent.four_cameras,
-                       embodiment=embodiment, **(noise or {}))
-    return PlannerCameraEnv(env, agent.navigation, agent_config), params
-
-
-def rule_camera(name: str, agent_config: AgentConfig, heading_step_degrees: float) -> CameraPolicy:
-    """A rule-based camera (paper Sec. 4.4) as a ``CameraPolicy``."""
-
-    def act(_params, observation, state, key):
-        camera_input = CameraInput(
-            relative_heading=observation["camera_relative_heading"],
-            upcoming_navigation_action=observation["upcoming_navigation_action"],
-            heuristic_relative_angle=observation["heuristic_relative_angle"],
-            key=key,
-        )
-        return camera_action(name, camera_input, state, heading_step_degrees, agent_config)
-
-    return CameraPolicy(initial_camera_state, act)
 
 
 def start_episode(wrapped: PlannerCameraEnv, camera: CameraPolicy, params, episode_index, key):
@@ -193,24 +138,25 @@ def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
 class Evaluator:
     """One agent on one episode set, compiled once: ``evaluator(seeds, camera_params)`` -> summary.
 
-    Training calls it again and again with new camera weights; they are traced, so nothing
-    recompiles.
+    ``agent``: a rule agent's name (``"occant+heuristic"``), an ``Agent``, or an ``AgentPolicy`` (a learned
+    agent: ``jaxcam.agents.load_agent(run_dir)``; a rule agent with other planner settings); ``scenario``: the
+    family, split, goal count (the episode set's), goal rule, body and noise (``ScenarioConfig``);
+    ``episode_set``: the episodes (``episode_set_for``). ``num_steps`` None: the world's step budget;
+    ``batch_size``: envs per compiled chunk; ``mesh`` (``jaxcam.distributed.make_mesh``): devices each chunk's
+    episodes are spread over; ``num_buckets``: sweep scenes of similar size on grids their size
+    (``jaxcam.buckets``; the results come back in the set's episode order). Training calls it again and
+    again with new camera weights; they are traced, so nothing recompiles.
     """
 
-    def __init__(self, agent: Agent, family: str, split: str, episode_set, num_steps: int | None = None,
-                 batch_size: int = 1024, *, agent_config: AgentConfig, camera: CameraPolicy | None = None,
-                 progress: bool = True, name: str | None = None, mesh=None, found_rule: str | None = None,
-                 embodiment: str = "grid", noise: dict | None = None, network_config: EndToEndConfig | None = None,
-                 num_buckets: int = 1):
-        self.agent, self.family, self.split, self.episode_set = agent, family, split, episode_set
+    def __init__(self, agent, scenario: ScenarioConfig, episode_set, *, num_steps: int | None = None,
+                 batch_size: int = 1024, progress: bool = True, mesh=None, num_buckets: int = 1):
+        self.played = AgentPolicy.of(agent)
+        # The goal rule decided (found_rule None: the agent's default), so the summary names the one played.
+        scenario = scenario.validate().for_agent(self.played)
+        self.agent, self.scenario, self.episode_set = self.played.agent, scenario, episode_set
+        self.played.check_scenario(scenario)
         self.mesh = mesh if mesh is not None and mesh.devices.size > 1 else None
-        self.found_rule, self.embodiment = found_rule or agent.found_rule, embodiment
-        self.noise = {name: value for name, value in (noise or {}).items() if value}
-        if agent.learned and camera is None:
-            raise ValueError(f"{agent.name} is learned: pass its trained policy (python -m jaxcam.evaluate "
-                             "--checkpoint RUN_DIR)")
-        self.wrapped, params = build(agent, family, split, episode_set, agent_config, found_rule=self.found_rule,
-                                          embodiment=embodiment, noise=self.noise, network_config=network_config)
+        self.wrapped, params = create(self.played, scenario, episode_set=episode_set)
         # Each bucket of scenes of similar size is swept on its own grid (one compilation per
         # bucket); its episodes keep their indices in the set for the keys and the results.
         if num_buckets == 1:
@@ -220,12 +166,25 @@ class Evaluator:
         world = self.wrapped.config.core.world
         # None: the episode's own budget (WorldConfig.step_budget), after which the env truncates.
         self.num_steps = world.step_budget if num_steps is None else num_steps
-        self.progress, self.name = progress, name or agent.name
-        self.camera = camera or rule_camera(agent.rule_camera, agent_config, world.heading_step_degrees)
+        self.progress, self.name = progress, self.played.name
+        self.camera = self.played.camera(world.heading_step_degrees)
         self.sweep = make_sweep(self.wrapped, self.camera, self.num_steps)
         self.batch_size = batch_size
+        self._compiled: dict = {}  # (bucket, chunk size, camera weights' shapes) -> the compiled sweep
         if self.mesh is not None:
             self.bucket_params = distributed.replicate(self.bucket_params, self.mesh)
+
+    def compiled_sweep(self, bucket: int, arguments, bar):
+        """The sweep compiled for ``arguments`` (params, episode indices, keys, camera weights) of ``bucket``,
+        once per shape: the bar says "compiling" meanwhile, and its rate counts only the episodes run."""
+        weights = jax.tree_util.tree_map(lambda leaf: (jnp.shape(leaf), jnp.result_type(leaf)), arguments[3])
+        key = (bucket, arguments[1].shape[0], jax.tree_util.tree_structure(arguments[3]), str(weights))
+        if key not in self._compiled:
+            count = len(self.bucket_params)
+            what = "first chunk" if count == 1 else f"bucket {bucket + 1} of {count}"
+            with progress.compiling(bar, what):
+                self._compiled[key] = self.sweep.lower(*arguments).compile()
+        return self._compiled[key]
 
     def __call__(self, seeds=DEFAULT_SEEDS, camera_params=None) -> dict:
         camera_params = self.camera.params if camera_params is None else camera_params
@@ -237,14 +196,11 @@ class Evaluator:
         parts: list[tuple[np.ndarray, dict, dict]] = []
         start = time.perf_counter()
         bar = progress.progress_bar(len(seeds) * num_episodes, self.progress, self.name, unit="episode")
-        for params, set_indices in zip(self.bucket_params, self.bucket_episodes, strict=True):
-            # (seed position, index in the bucket, index in the set) of every job of the bucket
-            jobs = [(position, local, int(index)) for position in range(len(seeds))
-                    for local, index in enumerate(set_indices)]
-            batch_size = min(self.batch_size, len(jobs))
-            if self.mesh is not None:  # every device gets the same share of each chunk
-                devices = self.mesh.devices.size
-                batch_size = -(-batch_size // devices) * devices
+        compile_seconds = 0.0
+        chunks = [(bucket, first) for bucket, batch_size, jobs in self._bucket_jobs(seeds)
+                  for first in range(0, len(jobs), batch_size)]
+        for bucket, batch_size, jobs in self._bucket_jobs(seeds):
+            params = self.bucket_params[bucket]
             for first in range(0, len(jobs), batch_size):
                 chunk = jobs[first: first + batch_size]
                 padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
@@ -253,23 +209,43 @@ class Evaluator:
                                   for position, _, index in padded])
                 if self.mesh is not None:
                     episode_index, keys = distributed.shard_batch((episode_index, keys), self.mesh)
-                record, curve = self.sweep(params, episode_index, keys, camera_params)
+                arguments = (params, episode_index, keys, camera_params)
+                compile_start = time.perf_counter()
+                sweep = self.compiled_sweep(bucket, arguments, bar)
+                compile_seconds += time.perf_counter() - compile_start
+                # The bar counts whole chunks; meanwhile it says which chunk runs and for how long.
+                number = chunks.index((bucket, first)) + 1
+                with progress.waiting(bar, f"running chunk {number} of {len(chunks)}", restart_clock=False):
+                    record, curve = jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n],
+                                                           sweep(*arguments))
                 positions = np.asarray([position * num_episodes + index for position, _, index in chunk])
-                parts.append((positions, *(jax.tree_util.tree_map(lambda x, n=len(chunk): np.asarray(x)[:n], tree)
-                                           for tree in (record, curve))))
+                parts.append((positions, record, curve))
                 bar.update(len(chunk))
         bar.close()
         seconds = time.perf_counter() - start
         order = np.argsort(np.concatenate([positions for positions, _, _ in parts]), kind="stable")
         records = [jax.tree_util.tree_map(lambda *leaves: np.concatenate(leaves)[order], *[r for _, r, _ in parts])]
         curves = [jax.tree_util.tree_map(lambda *leaves: np.concatenate(leaves)[order], *[c for _, _, c in parts])]
-        summary = summarise(self.name, self.family, self.split, episode_set, list(seeds), num_steps, records, curves,
-                            seconds)
+        summary = summarise(self.name, self.scenario.family, self.scenario.split, episode_set, list(seeds), num_steps,
+                            records, curves, seconds)
+        summary["compile_seconds"] = compile_seconds  # of ``seconds``; 0 once compiled
         summary["device"] = jax.devices()[0].device_kind  # seconds mean little without it
-        summary["found_rule"] = self.found_rule
-        if self.embodiment != "grid" or self.noise:  # grid rows without noise stay as they were
-            summary["embodiment"], summary["noise"] = self.embodiment, self.noise
+        summary["found_rule"] = self.scenario.found_rule
+        noise = self.scenario.noise
+        if self.scenario.embodiment != "grid" or noise:  # grid rows without noise stay as they were
+            summary["embodiment"], summary["noise"] = self.scenario.embodiment, noise
         return summary
+
+    def _bucket_jobs(self, seeds):
+        """(bucket, chunk size, jobs) per bucket, a job (seed position, index in the bucket, index in the set)."""
+        for bucket, set_indices in enumerate(self.bucket_episodes):
+            jobs = [(position, local, int(index)) for position in range(len(seeds))
+                    for local, index in enumerate(set_indices)]
+            batch_size = min(self.batch_size, len(jobs))
+            if self.mesh is not None:  # every device gets the same share of each chunk
+                devices = self.mesh.devices.size
+                batch_size = -(-batch_size // devices) * devices
+            yield bucket, batch_size, jobs
 
 
 def summarise(name, family, split, episode_set, seeds, num_steps, records, curves, seconds) -> dict:
@@ -304,21 +280,11 @@ def summarise(name, family, split, episode_set, seeds, num_steps, records, curve
     return summary
 
 
-def evaluate_agent(agent: Agent, family: str, split: str, episode_set, seeds=DEFAULT_SEEDS,
-                   num_steps: int | None = None, batch_size: int = 1024, *, agent_config: AgentConfig,
-                   camera: CameraPolicy | None = None, progress: bool = True, name: str | None = None,
-                   mesh=None, found_rule: str | None = None, embodiment: str = "grid", noise: dict | None = None,
-                   network_config: EndToEndConfig | None = None, num_buckets: int = 1) -> dict:
-    """Score one agent over ``seeds`` on every episode of ``episode_set``; a summary dict.
-    ``num_steps`` None: the step budget of the env's world config. ``mesh``
-    (``jaxcam.distributed.make_mesh``) spreads each chunk's episodes over its devices. ``found_rule``:
-    who calls FOUND (``EpisodeConfig.found_rule``); ``embodiment``, ``noise``: see ``build``.
-    ``num_buckets``: sweep scenes of similar size on grids their size (``jaxcam.buckets``); the
-    results come back in the set's episode order."""
-    return Evaluator(agent, family, split, episode_set, num_steps, batch_size, agent_config=agent_config,
-                     camera=camera, progress=progress, name=name, mesh=mesh, found_rule=found_rule,
-                     embodiment=embodiment, noise=noise, network_config=network_config,
-                     num_buckets=num_buckets)(seeds)
+def evaluate_agent(agent, scenario: ScenarioConfig, episode_set, seeds=DEFAULT_SEEDS, **options) -> dict:
+    """Score ``agent`` (a name, an ``Agent`` or an ``AgentPolicy``) over ``seeds`` on every episode of
+    ``episode_set`` in ``scenario``; a summary dict. ``options``: those of ``Evaluator`` (``num_steps``,
+    ``batch_size``, ``progress``, ``mesh``, ``num_buckets``)."""
+    return Evaluator(agent, scenario, episode_set, **options)(seeds)
 
 
 def one_line(summary: dict) -> str:
@@ -383,64 +349,61 @@ def write_results(summaries, out: Path, command: str) -> None:
     checkpoint.write_text(out.with_suffix(".json"), json.dumps({"command": command, "results": summaries}, indent=1))
 
 
-def parse_arguments(argv=None):
-    parser = argparse.ArgumentParser(
-        prog="python -m jaxcam.evaluate",
-        description="Score agents (navigation+camera) on a fixed MultiON episode set over several seeds.",
-    )
-    parser.add_argument("--agents", nargs="+", default=["occant+fixed", "occant+heuristic"],
-                        help=f"agents as NAVIGATION+CAMERA; navigation: {', '.join(NAVIGATION_POLICIES)}; camera: "
-                             f"{', '.join(CAMERA_POLICIES)}, four (four fixed cameras), or expo (learned; needs "
-                             f"--checkpoint); or an end-to-end agent (learned; needs --checkpoint): "
-                             f"{'/'.join(END_TO_END_NAVIGATION)} + {'/'.join(END_TO_END_CAMERAS)} "
-                             "(default: occant+fixed occant+heuristic)")
-    parser.add_argument("--checkpoint", default=None,
-                        help="run directory of `python -m jaxcam.train` whose policy the learned agents use (the "
-                             "expo camera of a planner agent, or the end-to-end agent it trained)")
-    parser.add_argument("--greedy", action="store_true",
-                        help="the learned camera takes its most likely action instead of sampling")
-    parser.add_argument("--family", default="houseexpo", choices=FAMILIES, help="scene family (default houseexpo)")
-    parser.add_argument("--split", default="test", help="split of the family (default test)")
-    parser.add_argument("--num-goals", type=int, default=3, help="N of N-ON: 1, 2 or 3 (default 3)")
-    parser.add_argument("--episodes", default=None,
-                        help="path of an episode set (.npz); default: the shipped set of family/split/N")
-    parser.add_argument("--num-episodes", type=int, default=None, help="use only the first K episodes of the set")
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS), help="seeds (default 0 1 2 3 4)")
-    parser.add_argument("--steps", type=int, default=WorldConfig().step_budget,
-                        help=f"step budget per episode (default {WorldConfig().step_budget})")
-    parser.add_argument("--batch-size", type=int, default=1024, help="envs per compiled chunk (default 1024)")
-    parser.add_argument("--devices", type=int, default=None,
-                        help="local devices to spread each chunk's episodes over (default: all)")
-    parser.add_argument("--found-rule", default=None, choices=FOUND_RULES,
-                        help="who calls FOUND: oracle (automatic within 1.5 m, the paper's text) or agent (the "
-                             "planner calls it: path to the seen goal under 0.4 m, planning failed or 5 collisions "
-                             "in a row; a call farther than 1.5 m fails the episode; the reference code) (default: "
-                             f"{PLANNER_FOUND_RULE} for planner agents, oracle for end-to-end ones)")
-    parser.add_argument("--embodiment", default="grid", choices=EMBODIMENTS,
-                        help="the move step: grid (exact grid kinematics, the default) or mjx (a MuJoCo-MJX base "
-                             "with a panning camera; needs pip install jaxcam[mjx]; reports the camera motor's energy)")
-    for option, help_text in NOISE_OPTIONS:
-        parser.add_argument(option, type=float, default=0.0, help=help_text + " (default 0: off)")
-    parser.add_argument("--planning-stride", type=int, default=1, choices=[1, 2],
-                        help="map cells per planning cell of the fbe / occant wavefront (2: a 2x coarser planning "
-                             "grid, 4x fewer cells; default 1: plan on the map's cells)")
-    parser.add_argument("--num-buckets", type=int, default=1,
-                        help="sweep the scenes in this many buckets of similar size, each on a grid its size "
-                             "(same episodes and results, less padding; default 1: one padded bank)")
-    parser.add_argument("--out", default=None, help="write OUT.md and OUT.json (default: print only)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return parser.parse_args(argv)
+@dataclasses.dataclass(frozen=True)
+class EvaluateConfig:
+    """Score agents (navigation+camera) on a fixed MultiON episode set over several seeds."""
+
+    agents: tuple[str, ...] = ("occant+fixed", "occant+heuristic")
+    """Agents as NAVIGATION+CAMERA; navigation: oracle, fbe, occant; camera: fixed, random, swing, heuristic, spin,
+    four (four fixed cameras), or expo (learned; needs --checkpoint); or an end-to-end agent (learned; needs
+    --checkpoint): ddppo/multion + fixed/naive/expo/separated/four/enhanced."""
+    checkpoint: str | None = None
+    """Run directory of `python -m jaxcam.train` whose policy the learned agents use (the expo camera of a planner
+    agent, or the end-to-end agent it trained)."""
+    greedy: bool = False
+    """The learned policy takes its most likely action instead of sampling."""
+    scenario: Annotated[ScenarioConfig, tyro.conf.OmitArgPrefixes] = dataclasses.field(
+        default_factory=ScenarioConfig)
+    """Where the agents play (jaxcam.scenario.ScenarioConfig; its options are flat: --family, --num-goals, ...)."""
+    episodes: str | None = None
+    """Path of an episode set (.npz); default: the shipped set of family/split/N."""
+    num_episodes: int | None = None
+    """Use only the first K episodes of the set (default: all; the shipped test sets hold 1,000)."""
+    seeds: tuple[int, ...] = DEFAULT_SEEDS
+    """Seeds: each agent plays every episode once per seed."""
+    steps: int = WorldConfig().step_budget
+    """Step budget per episode."""
+    batch_size: int = 1024
+    """Envs per compiled chunk."""
+    devices: int | None = None
+    """Local devices to spread each chunk's episodes over (default: all)."""
+    planning_stride: int = 1
+    """Map cells per planning cell of the fbe / occant wavefront: 2 plans on a 2x coarser grid (4x fewer cells),
+    about 2x faster on a CPU at the same SPL within noise; 1 plans on the map's cells."""
+    num_buckets: int = 1
+    """Sweep the scenes in this many buckets of similar size, each on a grid its size: the same episodes and
+    results with less padding; 1: one padded bank."""
+    out: str | None = None
+    """Write OUT.md and OUT.json (default: print only)."""
+    progress: bool = True
+    """Show progress bars (--no-progress: none)."""
+
+    def validate(self) -> EvaluateConfig:
+        """ValueError naming the option for a value no evaluation can use (before anything is built)."""
+        self.scenario.validate()
+        for option, value in (("--steps", self.steps), ("--batch-size", self.batch_size),
+                              ("--num-episodes", self.num_episodes), ("--num-buckets", self.num_buckets)):
+            _require(value is None or value >= 1, f"{option} must be >= 1, got {value}")
+        _require(len(self.agents) >= 1, "--agents needs at least one agent")
+        _require(len(self.seeds) >= 1, "--seeds needs at least one seed")
+        require_seeds(self.seeds, "--seeds")
+        _require(self.planning_stride in (1, 2), f"--planning-stride must be 1 or 2, got {self.planning_stride}")
+        return self
 
 
-def validate_arguments(arguments) -> None:
-    """ValueError naming the option for a value no evaluation can use (before anything is built)."""
-    if arguments.num_goals not in (1, 2, 3):
-        raise ValueError(f"--num-goals must be 1, 2 or 3, got {arguments.num_goals}")
-    for option, value in (("--steps", arguments.steps), ("--batch-size", arguments.batch_size),
-                          ("--num-episodes", arguments.num_episodes), ("--num-buckets", arguments.num_buckets)):
-        if value is not None and value < 1:
-            raise ValueError(f"{option} must be >= 1, got {value}")
-    require_seeds(arguments.seeds, "--seeds")
+def parse_arguments(argv=None) -> EvaluateConfig:
+    return tyro.cli(EvaluateConfig, args=argv, prog="python -m jaxcam.evaluate",
+                    description=EvaluateConfig.__doc__)
 
 
 def check_trained_for(checkpoint_dir, trained: Agent, trained_goals: int, agents, num_goals: int) -> None:
@@ -460,76 +423,78 @@ def check_trained_for(checkpoint_dir, trained: Agent, trained_goals: int, agents
                          "training")
 
 
-def episode_set_of_arguments(arguments):
-    """The episode set the arguments name, checked against --num-goals, --family, --split and
-    --num-episodes."""
-    if arguments.episodes:
-        episode_set = episode_module.EpisodeSet.load(arguments.episodes)
-        if episode_set.num_goals != arguments.num_goals:
-            raise ValueError(f"the episode set {arguments.episodes} has N={episode_set.num_goals}, not "
-                             f"--num-goals {arguments.num_goals}; pass the matching set")
-        origin, wanted = episode_set.origin, f"{arguments.family}/{arguments.split}"
+def episode_set_of_arguments(config: EvaluateConfig):
+    """The episode set the options name, checked against --num-goals, --family, --split and --num-episodes
+    (the scenario's goal count is the set's: ``jaxcam.make`` refuses a set of another N)."""
+    scenario = config.scenario
+    if config.episodes:
+        episode_set = episode_module.EpisodeSet.load(config.episodes)
+        if episode_set.num_goals != scenario.num_goals:
+            raise ValueError(f"the episode set {config.episodes} has N={episode_set.num_goals}, not "
+                             f"--num-goals {scenario.num_goals}; pass the matching set")
+        origin, wanted = episode_set.origin, f"{scenario.family}/{scenario.split}"
         if origin is not None and origin != wanted:
             family, split = origin.split("/")
-            raise ValueError(f"the episode set {arguments.episodes} was made on {origin} scenes, not {wanted}; "
+            raise ValueError(f"the episode set {config.episodes} was made on {origin} scenes, not {wanted}; "
                              f"pass --family {family} --split {split}, or a set of {wanted}")
     else:
-        episode_set = episode_set_for(arguments.family, arguments.split, arguments.num_goals)
-    if arguments.num_episodes is not None and arguments.num_episodes > episode_set.num_episodes:
-        raise ValueError(f"--num-episodes {arguments.num_episodes} is more than the {episode_set.num_episodes} "
+        episode_set = episode_set_for(scenario.family, scenario.split, scenario.num_goals)
+    if config.num_episodes is not None and config.num_episodes > episode_set.num_episodes:
+        raise ValueError(f"--num-episodes {config.num_episodes} is more than the {episode_set.num_episodes} "
                          f"episodes of the set; pass at most {episode_set.num_episodes}")
-    if arguments.num_episodes is not None:
-        episode_set = episode_module.subset(episode_set, arguments.num_episodes)
+    if config.num_episodes is not None:
+        episode_set = episode_module.subset(episode_set, config.num_episodes)
     return episode_set
 
 
+def agent_policies(config: EvaluateConfig) -> list[AgentPolicy]:
+    """Each agent of ``--agents`` ready to act: a rule agent with the planner's options, a learned one with the
+    checkpoint's policy (checked to be the agent and the goal count it trained). ValueError naming the fix."""
+    agents = [Agent.parse(text) for text in config.agents]
+    planner = AgentConfig(planning_stride=config.planning_stride)
+    learned = [agent for agent in agents if agent.learned]
+    trained = None
+    if learned:
+        if config.checkpoint is None:
+            raise ValueError(f"{learned[0].name} is learned: pass --checkpoint RUN_DIR (made by python -m "
+                             "jaxcam.train)")
+        trained = load_agent(config.checkpoint, greedy=config.greedy)
+        check_trained_for(config.checkpoint, trained.agent, trained.num_goals, learned, config.scenario.num_goals)
+        # The planner it trained with, at the stride asked for.
+        trained = dataclasses.replace(trained, planner=dataclasses.replace(trained.planner,
+                                                                           planning_stride=config.planning_stride))
+    return [dataclasses.replace(trained, agent=agent) if agent.learned else AgentPolicy(agent, planner=planner)
+            for agent in agents]
+
+
 def main(argv=None) -> int:
-    arguments = parse_arguments(argv)
+    config = parse_arguments(argv)  # tyro prints the usage line and exits 2 on unknown options
     command = "python -m jaxcam.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
-        validate_arguments(arguments)
-        noise = noise_of_arguments(arguments)
-        if arguments.embodiment == "mjx":
+        config.validate()
+        if config.scenario.embodiment == "mjx":
             from jaxcam.mjx import require
 
             require()  # before anything is built: without the extra, one line naming it
-        agents = [Agent.parse(text) for text in arguments.agents]
-        episode_set = episode_set_of_arguments(arguments)
-        mesh = distributed.make_mesh(arguments.devices)
-        camera, name, network_config = None, None, None
-        learned = [agent for agent in agents if agent.learned]
-        if learned:
-            if arguments.checkpoint is None:
-                raise ValueError(f"{learned[0].name} is learned: pass --checkpoint RUN_DIR (made by python -m "
-                                 "jaxcam.train)")
-            from jaxcam.agents.learned import load_policy, saved_agent, saved_end_to_end_config
-
-            camera, saved = load_policy(arguments.checkpoint, greedy=arguments.greedy)
-            check_trained_for(arguments.checkpoint, Agent.parse(saved_agent(saved)),
-                              saved.get("train", {}).get("num_goals", 3), learned, arguments.num_goals)
-            network_config = saved_end_to_end_config(saved)
+        episode_set = episode_set_of_arguments(config)
+        players = agent_policies(config)
+        mesh = distributed.make_mesh(config.devices)
         summaries = []
-        for agent in agents:
-            if agent.learned:
-                name = f"{agent.name} ({Path(arguments.checkpoint).name})"
-            summary = evaluate_agent(agent, arguments.family, arguments.split, episode_set, tuple(arguments.seeds),
-                                     arguments.steps, arguments.batch_size,
-                                     agent_config=AgentConfig(planning_stride=arguments.planning_stride),
-                                     progress=not arguments.no_progress,
-                                     camera=camera if agent.learned else None, name=name if agent.learned else None,
-                                     mesh=mesh, found_rule=arguments.found_rule, embodiment=arguments.embodiment,
-                                     noise=noise, network_config=network_config, num_buckets=arguments.num_buckets)
-            if agent.learned:
-                summary["checkpoint"] = arguments.checkpoint
+        for played in players:
+            summary = evaluate_agent(played, config.scenario, episode_set, tuple(config.seeds), num_steps=config.steps,
+                                     batch_size=config.batch_size, progress=config.progress, mesh=mesh,
+                                     num_buckets=config.num_buckets)
+            if played.agent.learned:
+                summary["checkpoint"] = config.checkpoint
             summaries.append(summary)
             print(f"{summary['agent']}: {one_line(summary)}", flush=True)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     print(markdown_table(summaries))
-    if arguments.out:
-        write_results(summaries, Path(arguments.out), command)
-        print(f"written to {arguments.out}.md and .json")
+    if config.out:
+        write_results(summaries, Path(config.out), command)
+        print(f"written to {config.out}.md and .json")
     return 0
 
 

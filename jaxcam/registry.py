@@ -70,6 +70,7 @@ def make(
     config: EnvConfig | None = None,
     progress: bool = False,
     embodiment: str | None = None,
+    scenes: SceneBank | None = None,
     **overrides,
 ) -> tuple[MultiON, EnvParams]:
     """``(env, params)`` for ``name`` (only ``"MultiON"``).
@@ -82,7 +83,9 @@ def make(
     ``turn_noise_degrees`` of ``WorldConfig``, ``depth_noise`` of ``SensorConfig``, ``pose_noise`` of
     ``MapConfig``). ``embodiment``: the move step (``EnvConfig.embodiment``):
     "grid" (exact grid kinematics) or "mjx" (a MuJoCo-MJX base with a panning camera; needs
-    ``pip install jaxcam[mjx]``); None keeps the config's (default "grid").
+    ``pip install jaxcam[mjx]``); None keeps the config's (default "grid"). ``scenes``: a bank of your own
+    scenes (``jaxcam.scenes.make_bank``, at the env's cell size) instead of the family's split, which then
+    only names them.
     """
     if name != "MultiON":
         raise ValueError(f"unknown environment {name!r}; jaxcam provides 'MultiON'")
@@ -105,18 +108,19 @@ def make(
     env = MultiON(config)  # validates the config; an MJX embodiment without the extra stops here
     if episode_set is not None and not isinstance(episode_set, episode_module.EpisodeSet):
         episode_set = episode_module.EpisodeSet.load(episode_set)
-    if episode_set is not None and episode_set.origin not in (None, f"{family}/{split}"):
+    if scenes is None and episode_set is not None and episode_set.origin not in (None, f"{family}/{split}"):
         raise ValueError(f"the episode set was made on {episode_set.origin} scenes, not {family}/{split}; load the "
                          f"set of {family}/{split}, or make the env with the family and split of the set")
     if episode_set is not None and num_scenes is None:
         num_scenes = len(episode_set.scene_names)  # the set names the scenes it was made on
-    scenes = load_scenes(family, split, num_scenes, world=config.core.world)
+    where, fix = (f"{family}/{split}", "this family and split") if scenes is None else ("the scenes given", "them")
+    if scenes is None:
+        scenes = load_scenes(family, split, num_scenes, world=config.core.world)
     check_geometry(scenes, config.core.world)
     if episode_set is not None:
         episode_set.check_compatible(config.episode.num_goals, scenes.shape, scenes.cell_size)
         if tuple(episode_set.scene_names) != tuple(scenes.names):
-            raise ValueError("the episode set was made on other scenes than "
-                             f"{family}/{split}; load the set made for this family and split")
+            raise ValueError(f"the episode set was made on other scenes than {where}; load the set made for {fix}")
         fields = episode_module.goal_fields(episode_set, scenes.navigable, progress=progress)
     else:
         episode_set, fields = episode_module.sample_episodes(

@@ -1,7 +1,14 @@
-"""Pictures: top-down trajectories (the paper's Fig. 5), episode GIFs, exploration curves.
+"""Pictures: top-down trajectories (the paper's Fig. 5), episode GIFs, exploration and learning curves.
 
-Everything here only reads simulator output (``record_episode`` plays one episode and keeps
-per-step poses, maps and images); it needs matplotlib (``pip install jaxcam[viz]``).
+- ``record_episode(agent, scenario, episode_set, episode_index)`` plays one episode (as the evaluation
+  does) and keeps per-step poses, maps and images; ``agent`` a rule agent's name or a trained one,
+  ``jaxcam.agents.load_agent(RUN_DIR)`` (an EXPO camera or an end-to-end agent);
+- ``trajectory_figure(episode, path)``, ``episode_gif(episode, path)`` draw what it recorded;
+- ``curves_figure(summaries, path)``: exploration curves of evaluation summaries (what ``Evaluator`` returns,
+  or the ``"results"`` list of a table's ``OUT.json``);
+- ``learning_curves_figure(run_dirs, path)``: the training curves of ``python -m jaxcam.train`` runs.
+
+Everything here only reads simulator output; the figures need matplotlib (``pip install jaxcam[viz]``).
 """
 
 from __future__ import annotations
@@ -14,24 +21,29 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxcam import sensors
-from jaxcam.agents import Agent
-from jaxcam.config import AgentConfig
-from jaxcam.evaluate import agent_step, build, rule_camera, start_episode
+from jaxcam.agents import AgentPolicy, create
+from jaxcam.evaluate import agent_step, start_episode
 from jaxcam.kinematics import cell_centres
+from jaxcam.scenario import ScenarioConfig
 
 
-def record_episode(agent: Agent, family: str, split: str, episode_set, episode_index: int = 0, seed: int = 0,
-                   num_steps: int | None = None, images: bool = True, *, agent_config: AgentConfig) -> dict:
+def record_episode(agent, scenario: ScenarioConfig, episode_set, episode_index: int = 0, seed: int = 0,
+                   num_steps: int | None = None, images: bool = True) -> dict:
     """Play one episode and return per-step NumPy arrays (positions, headings, maps, images).
 
-    The env, the start and the steps are ``jaxcam.evaluate``'s (``build``, ``start_episode``,
-    ``agent_step``) with the same key, ``fold_in(PRNGKey(seed), episode_index)``: the recorded
-    episode is the one the evaluation scores for that seed. ``num_steps`` None: the episode's
-    step budget (``WorldConfig.step_budget``)."""
-    wrapped, params = build(agent, family, split, episode_set, agent_config, observe_rgbd=images)
+    ``agent``: a rule agent's name (``"occant+heuristic"``) or an ``AgentPolicy``: a trained camera or
+    end-to-end agent from its run directory, ``jaxcam.agents.load_agent("runs/expo-occant")``; ``scenario``:
+    the ``ScenarioConfig`` of ``episode_set`` (its family, split and goal count). The env, the start and
+    the steps are ``jaxcam.evaluate``'s (``agents.create``, ``start_episode``, ``agent_step``) with the same
+    key, ``fold_in(PRNGKey(seed), episode_index)``: the recorded episode is the one the evaluation scores
+    for that seed. ``num_steps`` None: the episode's step budget (``WorldConfig.step_budget``); ``images``:
+    keep the RGB-D views and the map of every step (for ``episode_gif``)."""
+    played = AgentPolicy.of(agent)
+    played.check_scenario(scenario)
+    wrapped, params = create(played, scenario, episode_set=episode_set, observe_rgbd=images)
     world = wrapped.config.core.world
     num_steps = world.step_budget if num_steps is None else num_steps
-    camera = rule_camera(agent.camera, agent_config, world.heading_step_degrees)
+    camera = played.camera(world.heading_step_degrees)
     key = jax.random.fold_in(jax.random.PRNGKey(seed), episode_index)
     observation, state, camera_state, run_key = start_episode(wrapped, camera, params, episode_index, key)
 
@@ -67,7 +79,7 @@ def record_episode(agent: Agent, family: str, split: str, episode_set, episode_i
         "goal_colors": np.asarray(params.episodes.goal_colors[episode_index]),
         "cell_size": params.scenes.cell_size,
         "heading_step_degrees": world.heading_step_degrees,
-        "agent": agent.name,
+        "agent": played.name,
         "length": length,
         "goals_found": int(episode["goal_index"][-1] + episode["found"][-1]),
     }
@@ -137,8 +149,10 @@ def episode_gif(episode: dict, path, every: int = 2, scale: int = 4) -> Path:
     frames = []
     cell = episode["cell_size"]
     for index in range(0, len(episode["rgb"]), every):
-        rgb = Image.fromarray(episode["rgb"][index]).resize((64 * scale, 64 * scale), Image.NEAREST)
-        depth = episode["depth"][index]
+        rgb, depth = episode["rgb"][index], episode["depth"][index]
+        if rgb.ndim == 4:  # several cameras (the four-camera rig): their views side by side, front first
+            rgb, depth = np.concatenate(list(rgb), axis=1), np.concatenate(list(depth), axis=1)
+        rgb = Image.fromarray(rgb).resize((64 * scale, 64 * scale), Image.NEAREST)
         depth = np.uint8(255 * (1 - (depth - depth.min()) / max(float(np.ptp(depth)), 1e-6)))
         depth = Image.fromarray(depth).resize((64 * scale, 64 * scale), Image.NEAREST).convert("RGB")
         top = _map_image(episode["occupancy"], episode["map"][index])

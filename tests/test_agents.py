@@ -375,7 +375,8 @@ def test_planner_needs_its_mapper(house):
     [
         (["--agents", "astar+fixed"], "navigation policy"),
         (["--num-goals", "4"], "--num-goals"),
-        (["--family", "transfer", "--split", "train"], "no shipped episode set"),
+        (["--family", "transfer", "--split", "train"], "has no 'train' split; use --split test"),
+        (["--family", "procgen", "--split", "train"], "no shipped episode set"),
     ],
 )
 def test_cli_bad_input_exits_2_with_one_line(arguments, words, capsys):

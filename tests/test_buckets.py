@@ -17,11 +17,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxcam import buckets, registry
-from jaxcam.agents import Agent
-from jaxcam.config import AgentConfig, CoreConfig, EpisodeConfig, MapConfig, WorldConfig
+from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig, WorldConfig
 from jaxcam.env import EnvConfig
 from jaxcam.episodes import sample_episodes
 from jaxcam.evaluate import Evaluator
+from jaxcam.scenario import ScenarioConfig
 from jaxcam.training import TrainConfig, evaluation, train
 from jaxcam.training.setup import policy_template
 
@@ -43,8 +43,9 @@ def test_bucketed_evaluation_gives_the_padded_per_episode_results(episode_set):
     # extent, this failed (SPL 0.646 padded against 0.603 bucketed on one episode at 150 steps).
     summaries = []
     for num_buckets in (1, 2):
-        evaluator = Evaluator(Agent.parse("occant+heuristic"), "houseexpo", "test", episode_set, num_steps=150,
-                              batch_size=64, agent_config=AgentConfig(), progress=False, num_buckets=num_buckets)
+        scenario = ScenarioConfig(family="houseexpo", split="test", num_goals=episode_set.num_goals)
+        evaluator = Evaluator("occant+heuristic", scenario, episode_set,
+                              num_steps=150, batch_size=64, progress=False, num_buckets=num_buckets)
         assert len(evaluator.bucket_params) == num_buckets
         summaries.append(evaluator(seeds=(0,)))
     padded, bucketed = summaries

@@ -11,8 +11,9 @@ import jax
 import jax.numpy as jnp
 
 from jaxcam import episodes, evaluate
-from jaxcam.agents import Agent, CameraPolicy, initial_camera_state
+from jaxcam.agents import Agent, AgentPolicy, CameraPolicy, initial_camera_state
 from jaxcam.config import AgentConfig
+from jaxcam.scenario import ScenarioConfig
 
 CAMERAS = ("fixed", "heuristic", "spin", "random")
 
@@ -35,8 +36,9 @@ def test_camera_returns_rank_heuristic_above_fixed_above_spin_and_random():
     camera = _switch_camera(agent_config, 30.0)
     # 150 of the 500 steps keep the test short; the order is the same over whole episodes
     # (16 episodes x 500 steps, seed 0: heuristic 768, fixed 589, spin 25, random -101).
-    evaluator = evaluate.Evaluator(Agent.parse("occant+fixed"), "houseexpo", "val", episode_set, num_steps=150,
-                                   agent_config=agent_config, camera=camera, progress=False)
+    agent = AgentPolicy(Agent.parse("occant+fixed"), camera, planner=agent_config)
+    evaluator = evaluate.Evaluator(agent, ScenarioConfig(family="houseexpo", split="val"), episode_set, num_steps=150,
+                                   progress=False)
     returns = {name: evaluator((0,), camera_params=jnp.int32(index))["camera_return"]
                for index, name in enumerate(CAMERAS)}
     assert returns["heuristic"] > returns["fixed"] > max(returns["spin"], returns["random"]), returns

@@ -248,9 +248,10 @@ def test_the_default_final_evaluation_scales_with_the_run():
     assert TrainConfig.flat(total_frames=4096, num_envs=8).final_episodes() == 2
     assert TrainConfig.flat(total_frames=100_000).final_episodes() == 50
     assert TrainConfig.flat(total_frames=4096, final_eval_episodes=500).final_episodes() == 500
-    line = evaluation.describe_final_evaluation({"houseexpo": 2, "transfer": 2}, (0, 1, 2, 3, 4), 1000.0)
+    line = evaluation.describe_final_evaluation({"houseexpo": 2, "transfer": 2}, (0, 1, 2, 3, 4))
     assert line.startswith("final evaluation: 2 episodes x 5 seeds x 2 families")
-    assert "20 episodes of up to 500 steps, about 0.2 min" in line
+    # No time guessed from the training's speed (it was 5x off): the bars show the measured one.
+    assert "20 episodes of up to 500 steps, one compilation per family" in line and " min" not in line
     with pytest.raises(ValueError, match="--final-eval-episodes must be >= 1"):
         TrainConfig(final_eval_episodes=0).validate()
 
@@ -463,7 +464,8 @@ def _old_layout(config: TrainConfig) -> dict:
     """config.json as train wrote it before TrainConfig nested its configs."""
     network = json.loads(json.dumps(dataclasses.asdict(config.network)))
     train = {name: value for name, value in json.loads(json.dumps(dataclasses.asdict(config))).items()
-             if name not in ("ppo", "network", "agents", "end_to_end")}  # it had no EndToEndConfig
+             if name not in ("scenario", "ppo", "network", "agents", "end_to_end")}  # it had no EndToEndConfig
+    train.update(json.loads(json.dumps(dataclasses.asdict(config.scenario))))
     train.update(json.loads(json.dumps(dataclasses.asdict(config.ppo))))
     net = config.network
     train.update(hidden_size=net.hidden_size, initial_stay_probability=net.initial_stay_probability,
@@ -503,6 +505,11 @@ def test_saved_configs_of_either_layout_read_alike(tmp_path):
     expected = json.loads(json.dumps(config_module.flat_fields(dataclasses.asdict(config))))
     assert config_module.saved_train_fields(saved) == expected
     assert config_module.saved_train_fields(_old_layout(config)) == expected
+    # As written before the scenario was nested: its fields at the top of "train", the body and noise unknown.
+    before_scenario = json.loads(json.dumps(saved))
+    scenario = before_scenario["train"].pop("scenario")
+    before_scenario["train"].update({name: scenario[name] for name in ("family", "split", "num_goals", "found_rule")})
+    assert config_module.saved_train_fields(before_scenario) == expected
     # A run that the old layout names resumes under the same config, and is refused under another.
     (tmp_path / "run" / "config.json").write_text(json.dumps(_old_layout(config)))
     RunDirectory(tmp_path / "run").check_config(config)

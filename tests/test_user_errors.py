@@ -35,20 +35,9 @@ def test_evaluate_names_a_bad_option(option, value, no_evaluation, capsys):
 
 
 @pytest.fixture(scope="module")
-def trained_camera(tmp_path_factory):
+def trained_camera(untrained_run):
     """A run directory as ``python -m jaxcam.train --agent occant+expo`` leaves it (untrained weights)."""
-    import jax
-
-    from jaxcam.agents.learned import learned_network, weights_template
-    from jaxcam.training import RunDirectory, TrainConfig
-
-    out = tmp_path_factory.mktemp("occant-expo")
-    config = TrainConfig.flat(out=str(out), hidden_size=8, map_channels=(4, 4, 4), map_features=8)
-    network = learned_network("occant", "expo", config.network, config.end_to_end, config.num_goals)
-    weights = jax.tree_util.tree_map(lambda leaf: np.zeros(leaf.shape, leaf.dtype), weights_template(network))
-    RunDirectory(out).write_config(config)
-    RunDirectory(out).save_policy(weights, 0, 0)
-    return out
+    return untrained_run("occant+expo")
 
 
 @pytest.mark.parametrize("options, words", [

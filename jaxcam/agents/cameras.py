@@ -111,3 +111,19 @@ def camera_action(
     if name == "spin":
         return jnp.int32(TURN_CAMERA_LEFT), state
     raise ValueError(f"unknown camera policy {name!r}; use one of {', '.join(CAMERA_POLICIES)}")
+
+
+def rule_camera(name: str, agent_config: AgentConfig, heading_step_degrees: float) -> CameraPolicy:
+    """The rule-based camera ``name`` (paper Sec. 4.4) as a ``CameraPolicy`` on the observation of
+    ``PlannerCameraEnv`` (the camera's heading relative to the body, the upcoming body action, theta*)."""
+
+    def act(_params, observation, state, key):
+        camera_input = CameraInput(
+            relative_heading=observation["camera_relative_heading"],
+            upcoming_navigation_action=observation["upcoming_navigation_action"],
+            heuristic_relative_angle=observation["heuristic_relative_angle"],
+            key=key,
+        )
+        return camera_action(name, camera_input, state, heading_step_degrees, agent_config)
+
+    return CameraPolicy(initial_camera_state, act)

@@ -12,6 +12,7 @@ policy stacks the seeds; each seed's is in ``OUT/seed-<s>/``).
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import jax
@@ -21,7 +22,7 @@ from jaxcam import checkpoint
 from jaxcam.agents import end_to_end
 from jaxcam.agents.cameras import CameraPolicy
 from jaxcam.agents.networks import ExpoConfig, ExpoNetwork
-from jaxcam.config import MapConfig
+from jaxcam.config import AgentConfig, MapConfig
 from jaxcam.env import MultiON
 
 
@@ -115,9 +116,27 @@ def finite_policy(params, path: Path):
     return params
 
 
+def saved_field(config: dict, name: str, default):
+    """A field of the TrainConfig that wrote a run's config.json (``config``: the whole file), whether the
+    file keeps it at the top of "train" (runs before the configs were nested) or in one of its nested
+    configs (``scenario``, ``ppo``, ...; the names are unique over them); ``default`` where it has none."""
+    train = config.get("train", {})
+    for part in (train, *(value for value in train.values() if isinstance(value, dict))):
+        if name in part:
+            return part[name]
+    return default
+
+
 def saved_agent(config: dict) -> str:
     """The agent a run's config.json trained (runs before the end-to-end agents: a planner + expo)."""
-    return config.get("train", {}).get("agent", "occant+expo")
+    return saved_field(config, "agent", "occant+expo")
+
+
+def saved_agent_config(config: dict) -> AgentConfig:
+    """The planner settings a run's config.json trained with (runs before they were saved: the defaults)."""
+    saved = config.get("train", {}).get("agents") or {}
+    return AgentConfig(**_tuples({field.name: saved[field.name] for field in dataclasses.fields(AgentConfig)
+                                  if field.name in saved}))
 
 
 def saved_end_to_end_config(config: dict) -> end_to_end.EndToEndConfig:
@@ -133,7 +152,7 @@ def load_policy(run_dir, greedy: bool = False) -> tuple[CameraPolicy, dict]:
     if navigation not in end_to_end.END_TO_END_NAVIGATION:
         return load_camera_policy(run_dir, greedy)
     network = learned_network(navigation, camera, ExpoConfig(**_tuples(config["network"])),
-                              saved_end_to_end_config(config), config["train"].get("num_goals", 3))
+                              saved_end_to_end_config(config), saved_field(config, "num_goals", 3))
     path = Path(run_dir) / checkpoint.POLICY
     params = finite_policy(checkpoint.load_tree(path, weights_template(network)), path)
     return policy_of(network, params, greedy), config

@@ -55,6 +55,6 @@ def summary_line(summary: dict, out: str) -> str:
     last = summary["last"]
     if summary["compile_seconds"] is None:  # the checkpoint was already the last update
         return f"run complete: {summary['frames']:,} frames ({summary['seconds']:.0f} s), see {out}"
-    return (f"trained {summary['frames']:,} frames in {summary['seconds']:.0f} s (first chunk with compilation "
+    return (f"trained {summary['frames']:,} frames in {summary['seconds']:.0f} s (compilation "
             f"{summary['compile_seconds']:.0f} s); last update: return {last.get('episode_return', 0):.2f}, "
             f"success {last.get('success', 0):.2f}; run directory {out}")

@@ -1,6 +1,7 @@
 """The training config (``TrainConfig``), its command-line shape, and the reading of old config files.
 
-``TrainConfig`` nests the configs of PPO, the camera network, the planner agents and the end-to-end
+``TrainConfig`` nests the configs of the scenario (``jaxcam.scenario.ScenarioConfig``, shared with
+``python -m jaxcam.evaluate``), PPO, the camera network, the planner agents and the end-to-end
 networks; their fields are options of ``python -m jaxcam.train`` without a prefix (``--num-envs``, not
 ``--ppo.num-envs``), so every field name is unique over all of them and ``TrainConfig.replace`` takes
 them flat. ``identity`` is what a resume must match (``SCHEDULE_FIELDS`` may change between a run and
@@ -21,10 +22,12 @@ from jaxcam import evaluate
 from jaxcam.agents import Agent
 from jaxcam.agents.end_to_end import EndToEndConfig
 from jaxcam.agents.networks import ExpoConfig
-from jaxcam.config import FOUND_RULES, AgentConfig, _require, require_seeds
+from jaxcam.config import AgentConfig, _require, require_seeds
 from jaxcam.ppo import PPOConfig
-from jaxcam.registry import FAMILIES
+from jaxcam.scenario import ScenarioConfig
+from jaxcam.scenes.families import check_family
 
+TRAINING_SCENARIO = ScenarioConfig(split="train")  # the scenario's defaults, on the family's training split
 FULL_TEST_SET = 1000  # episodes of a shipped test set (experiments/make_episode_sets.py)
 FRAMES_PER_FINAL_EPISODE = 2000
 MIN_FINAL_EPISODES = 2
@@ -43,12 +46,11 @@ class TrainConfig:
     agent: str = "occant+expo"
     """NAVIGATION+expo: the planner that drives the body (occant, fbe or oracle) and the learned camera; or an
     end-to-end agent, ddppo or multion + fixed, naive, expo, separated, four or enhanced (jaxcam.agents.end_to_end)."""
-    family: str = "houseexpo"
-    """Scene family to train on (houseexpo, procgen, transfer)."""
-    split: str = "train"
-    """Split of the family to train on."""
-    num_goals: int = 3
-    """N of N-ON (1, 2 or 3)."""
+    scenario: Annotated[ScenarioConfig, tyro.conf.OmitArgPrefixes] = dataclasses.field(
+        default_factory=lambda: TRAINING_SCENARIO)
+    """Where the agent trains (jaxcam.scenario.ScenarioConfig, shared with python -m jaxcam.evaluate; its options
+    are flat: --family, --split, --num-goals, --found-rule, --embodiment, the noise). The periodic and final
+    evaluations play the same goal count, goal rule, body and noise on their own families and splits."""
     num_scenes: int | None = None
     """Use only the first K scenes of the split (default: all)."""
     num_train_episodes: int = 512
@@ -56,11 +58,6 @@ class TrainConfig:
     training_step_budget: int = 2500
     """Steps of a training episode before it is truncated (ref multinav_mp3d.yaml MAX_EPISODE_STEPS; only the
     reference's evaluation command sets 500). Evaluations, periodic and final, keep WorldConfig.step_budget (500)."""
-    found_rule: str | None = None
-    """Who calls FOUND in the training episodes (EpisodeConfig.found_rule): oracle (within 1.5 m, the paper's
-    text) or agent (the planner calls it, the reference code; a call beyond 1.5 m fails the episode); default:
-    agent for a planner + expo (config.PLANNER_FOUND_RULE), oracle for the end-to-end agents. The final and
-    periodic evaluations use the same rule."""
     num_buckets: int = 1
     """Scene buckets of similar size, each stepped on a grid its size (jaxcam.buckets; 1: one padded bank). The
     envs are dealt in proportion to the buckets' episodes; episodes and auto-reset stay as on the padded bank. The
@@ -120,16 +117,27 @@ class TrainConfig:
     def parsed_agent(self) -> Agent:
         return Agent.parse(self.agent)
 
+    # The scenario's fields, read as they were before the config nested them.
+    family = property(lambda self: self.scenario.family)
+    split = property(lambda self: self.scenario.split)
+    num_goals = property(lambda self: self.scenario.num_goals)
+    found_rule = property(lambda self: self.scenario.found_rule)
+
+    def evaluation_scenario(self, family: str, split: str) -> ScenarioConfig:
+        """The scenario of an evaluation of this run on ``family``'s ``split``: the training's goal count, goal
+        rule (decided: ``episode_found_rule``), body and noise."""
+        return self.scenario.for_agent(self.parsed_agent).replace(family=family, split=split)
+
     @classmethod
     def flat(cls, **values) -> TrainConfig:
         """The default config with ``values`` changed, by flat field names (``num_envs``,
-        ``hidden_size``, ``replan_interval``, ``use_map`` for --no-map-input: a field of ``ppo``,
-        ``network`` or ``agents``, or of the config itself); see ``replace``."""
+        ``hidden_size``, ``replan_interval``, ``family``, ``use_map`` for --no-map-input: a field of a nested
+        config, or of the config itself); see ``replace``."""
         return cls().replace(**values)
 
     def replace(self, **values) -> TrainConfig:
         """This config with ``values`` changed, each named by its field's own name: a field of the
-        config itself, or of its ``ppo``, ``network`` or ``agents`` (the names are unique)."""
+        config itself, or of one of its nested configs (``NESTED_CONFIGS``; the names are unique)."""
         nested: dict[str, dict] = {name: {} for name in NESTED_CONFIGS}
         top = {}
         for name, value in values.items():
@@ -157,13 +165,12 @@ class TrainConfig:
         _require(agent.learned, f"--agent must be NAVIGATION+expo (a learned camera) or an end-to-end agent "
                                 f"(ddppo+..., multion+...), got {self.agent!r}; rule-based cameras need no "
                                 "training: score them with python -m jaxcam.evaluate")
-        _require(self.family in FAMILIES, f"unknown --family {self.family!r}; use one of {', '.join(FAMILIES)}")
-        _require(self.num_goals in (1, 2, 3), f"--num-goals must be 1, 2 or 3, got {self.num_goals}")
+        _require(isinstance(self.scenario, ScenarioConfig),
+                 f"TrainConfig.scenario must be a ScenarioConfig, got {self.scenario!r}")
+        self.scenario.validate()
         _require(self.num_train_episodes >= 1, f"--num-train-episodes must be >= 1, got {self.num_train_episodes}")
         _require(self.training_step_budget >= 1,
                  f"--training-step-budget must be >= 1 steps, got {self.training_step_budget}")
-        _require(self.found_rule in (None, *FOUND_RULES), f"--found-rule must be one of {', '.join(FOUND_RULES)}, "
-                                                          f"got {self.found_rule!r}")
         _require(self.num_seeds >= 1, f"--num-seeds must be >= 1, got {self.num_seeds}")
         require_seeds((self.seed, self.seed + self.num_seeds - 1), "--seed (and --seed + --num-seeds - 1)")
         require_seeds(self.final_eval_seeds, "--final-eval-seeds")
@@ -179,7 +186,7 @@ class TrainConfig:
         _require(len(self.final_eval_seeds) >= 1, "--final-eval-seeds needs at least one seed")
         _require(self.eval_batch_size >= 1, f"--eval-batch-size must be >= 1, got {self.eval_batch_size}")
         for family in self.final_eval_families:
-            _require(family in FAMILIES, f"unknown family {family!r} in --final-eval-families")
+            check_family(family, "test", family_option="family in --final-eval-families")
         for owner, kind in NESTED_CONFIGS.items():
             _require(isinstance(getattr(self, owner), kind),
                      f"TrainConfig.{owner} must be a {kind.__name__}, got {getattr(self, owner)!r}")
@@ -221,8 +228,9 @@ class TrainConfig:
 
 
 # The nested configs of a TrainConfig: field -> class. Their fields are options of the command line
-# without a prefix (--num-envs, not --ppo.num-envs), so every field name is unique over all four.
-NESTED_CONFIGS = {"ppo": PPOConfig, "network": ExpoConfig, "agents": AgentConfig, "end_to_end": EndToEndConfig}
+# without a prefix (--num-envs, not --ppo.num-envs), so every field name is unique over all of them.
+NESTED_CONFIGS = {"scenario": ScenarioConfig, "ppo": PPOConfig, "network": ExpoConfig, "agents": AgentConfig,
+                  "end_to_end": EndToEndConfig}
 _FIELD_OWNER = {field.name: "" for field in dataclasses.fields(TrainConfig) if field.name not in NESTED_CONFIGS}
 for _owner, _kind in NESTED_CONFIGS.items():
     for _field in dataclasses.fields(_kind):
@@ -248,7 +256,9 @@ def saved_train_fields(saved: dict) -> dict:
     """The flat fields (``flat_fields``) of the TrainConfig that wrote a run's config.json
     (``saved``: the whole file), in either layout:
 
-    - now: {"train": {..., "ppo": {...}, "network": {...}, "agents": {...}}, "network": {...}};
+    - now: {"train": {..., "scenario": {...}, "ppo": {...}, "network": {...}, "agents": {...}}, "network": {...}}
+      (before the scenario was nested, its family, split, num_goals and found_rule lay at the top of "train",
+      which ``flat_fields`` reads alike);
     - before the configs were nested (the committed runs in experiments/results/runs/): a flat
       "train" with the PPO fields, hidden_size, initial_stay_probability and the no_*_input flags,
       and the whole ExpoConfig in the top-level "network". Its network fields are taken from
@@ -271,9 +281,11 @@ def saved_train_fields(saved: dict) -> dict:
 
 
 # What a run trained with before these fields existed (it never had the choice): 500-step training
-# episodes, the oracle's FOUND, a constant clip range and GAE bootstrapped on truncation.
+# episodes, the oracle's FOUND, a constant clip range and GAE bootstrapped on truncation, the grid body
+# without noise.
 LEGACY_VALUES = {"training_step_budget": 500, "found_rule": "oracle", "clip_decay": False,
-                 "bootstrap_truncated": True}
+                 "bootstrap_truncated": True, "embodiment": "grid", "forward_noise": 0.0, "turn_noise_degrees": 0.0,
+                 "depth_noise": 0.0, "pose_noise": 0.0}
 
 
 def _defaults(config, present: dict) -> dict:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxcam import checkpoint, episodes, evaluate
+from jaxcam.agents import AgentPolicy
 from jaxcam.agents.learned import policy_of
 from jaxcam.config import WorldConfig
 from jaxcam.training.config import TrainConfig
@@ -30,14 +31,20 @@ def scores(summary: dict) -> dict:
 def periodic_evaluator(config: TrainConfig, setup):
     """``params -> scores`` of one seed's weights on the first ``--eval-episodes`` of houseexpo val (one
     evaluation seed), compiled once for the whole run."""
-    agent = config.parsed_agent
     episode_set = evaluate.episode_set_for("houseexpo", "val", config.num_goals)
     episode_set = episodes.subset(episode_set, min(config.eval_episodes, episode_set.num_episodes))
-    evaluator = evaluate.Evaluator(agent, "houseexpo", "val", episode_set, batch_size=config.eval_batch_size,
-                                   agent_config=config.agents, camera=policy_of(setup.network),
-                                   progress=False, mesh=setup.mesh, network_config=config.end_to_end,
-                                   num_buckets=config.num_buckets, found_rule=config.episode_found_rule)
+    evaluator = evaluate.Evaluator(trained_agent(config, policy_of(setup.network)),
+                                   config.evaluation_scenario("houseexpo", "val"), episode_set,
+                                   batch_size=config.eval_batch_size, progress=False, mesh=setup.mesh,
+                                   num_buckets=config.num_buckets)
     return lambda params: scores(evaluator((0,), camera_params=params))
+
+
+def trained_agent(config: TrainConfig, policy) -> AgentPolicy:
+    """The run's agent acting by ``policy`` (its weights are passed per evaluation), with the run's planner and
+    network settings, for the run's goal count."""
+    return AgentPolicy(config.parsed_agent, policy, planner=config.agents, network=config.end_to_end,
+                       num_goals=config.num_goals)
 
 
 def _count(number: int, noun: str) -> str:
@@ -45,9 +52,11 @@ def _count(number: int, noun: str) -> str:
     return f"{number} {noun if number == 1 else plural}"
 
 
-def describe_final_evaluation(episode_counts: dict, seeds, frames_per_second: float | None) -> str:
-    """One line saying what the final evaluation will run (``episode_counts``: family -> episodes)
-    and about how long it takes."""
+def describe_final_evaluation(episode_counts: dict, seeds) -> str:
+    """One line saying what the final evaluation will run (``episode_counts``: family -> episodes). Its time
+    is not guessed from the training's speed (an evaluation steps many more envs at once, and a CPU spends
+    most of a small one compiling): each family's bar shows its compilation, then its time left at the rate
+    it measures."""
     steps = WorldConfig().step_budget
     episodes_run = sum(episode_counts.values()) * len(seeds)
     counts = sorted(set(episode_counts.values()))
@@ -56,18 +65,15 @@ def describe_final_evaluation(episode_counts: dict, seeds, frames_per_second: fl
     else:  # a family whose test set is smaller than --final-eval-episodes
         size = f"up to {counts[-1]:,} episodes"
         families = ", ".join(f"{family} ({count:,})" for family, count in episode_counts.items())
-    line = (f"final evaluation: {size} x {_count(len(seeds), 'seed')} x {_count(len(episode_counts), 'family')} "
-            f"(test sets of {families}): {episodes_run:,} episodes of up to {steps} steps")
-    if frames_per_second:
-        minutes = episodes_run * steps / frames_per_second / 60.0
-        line += f", about {minutes:,.1f} min at the training's {frames_per_second:,.0f} frames/s, plus compilation"
-    return line + "; --final-eval-episodes, --final-eval-seeds, --final-eval-families or --no-final-eval change it"
+    return (f"final evaluation: {size} x {_count(len(seeds), 'seed')} x {_count(len(episode_counts), 'family')} "
+            f"(test sets of {families}): {episodes_run:,} episodes of up to {steps} steps, one compilation per "
+            "family; --final-eval-episodes, --final-eval-seeds, --final-eval-families or --no-final-eval change it")
 
 
-def final_evaluation(config: TrainConfig, params, mesh=None, families=None, frames_per_second=None) -> dict:
+def final_evaluation(config: TrainConfig, params, mesh=None, families=None) -> dict:
     """One seed's trained policy (``config``: a single-seed config, ``params``: its weights) on the test
     set of every family of ``families`` (default: ``final_eval_families``); tables in ``config.out``.
-    Says its size and time before it starts. Returns {family: scores}."""
+    Says its size before it starts. Returns {family: scores}."""
     agent = config.parsed_agent
     camera = policy_template(config)
     families = config.final_eval_families if families is None else families
@@ -75,8 +81,8 @@ def final_evaluation(config: TrainConfig, params, mesh=None, families=None, fram
     for family in families:
         episode_set = evaluate.episode_set_for(family, "test", config.num_goals)
         sets[family] = episodes.subset(episode_set, min(config.final_episodes(), episode_set.num_episodes))
-    print(describe_final_evaluation({family: s.num_episodes for family, s in sets.items()}, config.final_eval_seeds,
-                                    frames_per_second), file=sys.stderr)
+    print(describe_final_evaluation({family: s.num_episodes for family, s in sets.items()}, config.final_eval_seeds),
+          file=sys.stderr)
     results = {}
     for family, episode_set in sets.items():
         try:
@@ -95,7 +101,7 @@ def final_family(config: TrainConfig, agent, camera, params, mesh, family: str, 
     summary["checkpoint"] = config.out
     command = (f"python -m jaxcam.evaluate --agents {agent.name} --checkpoint {config.out} --family {family} "
                f"--num-goals {config.num_goals} --seeds {' '.join(map(str, config.final_eval_seeds))} "
-               f"--num-episodes {episode_set.num_episodes}")
+               f"--num-episodes {episode_set.num_episodes}{config.scenario.options(('found_rule',))}")
     evaluate.write_results([summary], Path(config.out) / f"final_{family}", command)
     print(f"{family} test: " + evaluate.one_line(summary), file=sys.stderr)
     return scores(summary)
@@ -107,16 +113,13 @@ _FINAL_EVALUATORS: dict = {}
 def final_evaluator(config: TrainConfig, agent, camera, mesh, family: str, episode_set) -> evaluate.Evaluator:
     """The compiled evaluation of one family's test set, built once per process: the seeds of a
     several-seed run are scored one after another by the same program (the weights are traced)."""
-    key = (agent.name, family, episode_set.fingerprint(), config.eval_batch_size, config.network, config.end_to_end,
-           config.progress, None if mesh is None else mesh.devices.size, config.num_buckets, config.episode_found_rule)
+    scenario = config.evaluation_scenario(family, "test")
+    key = (agent.name, scenario, episode_set.fingerprint(), config.eval_batch_size, config.network, config.end_to_end,
+           config.agents, config.progress, None if mesh is None else mesh.devices.size, config.num_buckets)
     if key not in _FINAL_EVALUATORS:
-        _FINAL_EVALUATORS[key] = evaluate.Evaluator(agent, family, "test", episode_set,
-                                                    batch_size=config.eval_batch_size,
-                                                    agent_config=config.agents, camera=camera,
-                                                    progress=config.progress, mesh=mesh,
-                                                    network_config=config.end_to_end,
-                                                    num_buckets=config.num_buckets,
-                                                    found_rule=config.episode_found_rule)
+        _FINAL_EVALUATORS[key] = evaluate.Evaluator(trained_agent(config, camera), scenario, episode_set,
+                                                    batch_size=config.eval_batch_size, progress=config.progress,
+                                                    mesh=mesh, num_buckets=config.num_buckets)
     return _FINAL_EVALUATORS[key]
 
 

@@ -83,6 +83,13 @@ def _train(config: TrainConfig, run_dir: RunDirectory, resume: bool, start: floa
     chunks = 0
     last_record: dict = {}
     try:
+        if done_updates < ppo.num_updates:
+            # Compiled ahead of the first chunk, so the bar can say so (and not sit at 0 %), and the chunk
+            # records and the bar's rate measure training alone.
+            compile_start = time.perf_counter()
+            with progress.compiling(bar, "first chunk"):
+                setup.run_chunk.compile(runner_state)
+            compile_seconds = time.perf_counter() - compile_start
         # ``runner_state`` only ever holds a state whose every update (and due evaluation) is in
         # metrics.jsonl and whose weights are finite: a chunk's result stays in ``next_state`` until then.
         while done_updates < ppo.num_updates:
@@ -91,8 +98,6 @@ def _train(config: TrainConfig, run_dir: RunDirectory, resume: bool, start: floa
             next_state, metrics = setup.run_chunk(runner_state, count)
             jax.block_until_ready(next_state.update_index)
             seconds = time.perf_counter() - chunk_start
-            if compile_seconds is None:
-                compile_seconds = seconds  # the first chunk includes compilation
             records, seed_records = chunk_records(metrics, done_updates, count, ppo.batch_size, seconds)
             failure = divergence(records, next_state.params, config, done_updates, count, ppo.batch_size)
             if failure:
@@ -101,7 +106,9 @@ def _train(config: TrainConfig, run_dir: RunDirectory, resume: bool, start: floa
             evaluation, seed_evaluations = None, [[] for _ in seed_records]
             if evaluator is not None and frames >= next_eval:
                 stamp = {"update": done_updates + count, "frames": frames}
-                seed_scores = [evaluator(params) for params in seeds_of(next_state.params)]
+                # The first one compiles the evaluation too; the bar says what it waits for.
+                with progress.waiting(bar, "evaluating on houseexpo val", hide_alarms=config.progress):
+                    seed_scores = [evaluator(params) for params in seeds_of(next_state.params)]
                 seed_evaluations = [[{**stamp, "eval": row}] for row in seed_scores]
                 evaluation = {**stamp, "eval": {name: float(np.mean([row[name] for row in seed_scores]))
                                                 for name in seed_scores[0]}}
@@ -144,8 +151,7 @@ def _train(config: TrainConfig, run_dir: RunDirectory, resume: bool, start: floa
                "seconds": time.perf_counter() - start, "compile_seconds": compile_seconds, "last": last_record}
     _draw_learning_curves(run_dir)
     if config.final_eval:
-        speed = last_record.get("frames_per_second")
-        results = [final_evaluation(seed_config, params, setup.mesh, frames_per_second=speed)
+        results = [final_evaluation(seed_config, params, setup.mesh)
                    for seed_config, params in zip(config.seed_configs(), seeds_of(runner_state.params), strict=True)]
         # Several seeds: the run's own table is the mean over them; one seed: its table is the run's.
         summary["final"] = write_seed_summary(config) if run_dir.seed_directories else results[0]
@@ -168,8 +174,7 @@ def _finish(config: TrainConfig, run_dir: RunDirectory, start: float) -> dict:
         if families:
             evaluated = True
             summary["final"] = final_evaluation(seed_config, directory.load_policy(seed_config),
-                                                distributed.make_mesh(config.devices), families=families,
-                                                frames_per_second=directory.frames_per_second())
+                                                distributed.make_mesh(config.devices), families=families)
     if evaluated:
         summary["status"] = "evaluated"
         if run_dir.seed_directories:

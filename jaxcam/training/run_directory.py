@@ -375,11 +375,6 @@ class RunDirectory:
             raise ValueError(f"the checkpoint {path} is damaged (its copy of the metrics: {error}); delete it to "
                              "start over, or restore a good copy") from None
 
-    def frames_per_second(self) -> float | None:
-        """The training speed of the last logged update (None before one)."""
-        speeds = [record["frames_per_second"] for record in self.records() if "frames_per_second" in record]
-        return speeds[-1] if speeds else None
-
     def final_families_to_run(self, config: TrainConfig) -> tuple[str, ...]:
         """The families of ``final_eval_families`` whose final table is missing or of another size."""
         missing = []

@@ -15,13 +15,9 @@ import jax
 import jax.numpy as jnp
 
 from jaxcam import buckets, distributed, evaluate
-from jaxcam.agents import MAPPER_OF, PlannerCameraEnv
-from jaxcam.agents.end_to_end import EndToEndEnv, env_config
+from jaxcam.agents import create
 from jaxcam.agents.learned import learned_network, policy_of
-from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig
-from jaxcam.env import EnvConfig
 from jaxcam.ppo import add_seed_axis, make_trainer, seed_slice
-from jaxcam.registry import make
 from jaxcam.training.config import SCHEDULE_FIELDS, TrainConfig
 
 INFO_KEYS = evaluate.METRICS  # episode metrics of the step's info averaged per update
@@ -35,7 +31,7 @@ class Setup:
     network: object  # ExpoNetwork or EndToEndNetwork (jaxcam.agents.learned.learned_network)
     trainer: object
     updates_per_chunk: int
-    run_chunk: object  # (runner_state, count) -> (runner_state, metrics); see chunk_runner
+    run_chunk: object  # ChunkRunner: (runner_state, count) -> (runner_state, metrics), and .compile(runner_state)
     mesh: object = None  # jax.sharding.Mesh over the devices the envs are spread on
 
 
@@ -72,26 +68,14 @@ def _build(config: TrainConfig) -> Setup:
 
 
 def training_env(config: TrainConfig):
-    """(env, params) that PPO trains on: the planner wrapper with the camera reward for a planner agent,
-    the end-to-end wrapper with its variant's reward (jaxcam.agents.end_to_end.VARIANTS) otherwise."""
-    agent = config.parsed_agent
-    common = dict(family=config.family, split=config.split, num_scenes=config.num_scenes,
-                  num_episodes=config.num_train_episodes, seed=config.seed, progress=config.progress,
-                  **config.reward_scales())
-    if agent.end_to_end:
-        environment = env_config(agent.navigation, agent.camera, config.end_to_end, config.num_goals,
-                                 found_rule=config.episode_found_rule)
-    else:
-        environment = EnvConfig(core=CoreConfig(map=MapConfig(mapper=MAPPER_OF[agent.navigation])),
-                                episode=EpisodeConfig(num_goals=config.num_goals, found_rule=config.episode_found_rule),
-                                auto_reset=True, reward="camera")
-    # Training episodes run longer than evaluation ones (TrainConfig.training_step_budget; ref).
-    world = dataclasses.replace(environment.core.world, step_budget=config.training_step_budget)
-    environment = environment.replace(core=environment.core.replace(world=world))
-    env, params = make(config=environment, **common)
-    if agent.end_to_end:
-        return EndToEndEnv(env, agent.camera), params
-    return PlannerCameraEnv(env, agent.navigation, config.agents), params
+    """(env, params) that PPO trains on (``jaxcam.agents.create(..., training=True)``): the planner wrapper with
+    the camera reward for a planner agent, the end-to-end wrapper with its variant's reward
+    (jaxcam.agents.end_to_end.VARIANTS) otherwise; episodes sampled on the split from --seed, run to
+    ``--training-step-budget`` steps (longer than evaluation ones; ref)."""
+    return create(config.parsed_agent, config.scenario, num_scenes=config.num_scenes,
+                  num_episodes=config.num_train_episodes, seed=config.seed, training=True,
+                  step_budget=config.training_step_budget, planner=config.agents, network=config.end_to_end,
+                  progress=config.progress, **config.reward_scales())
 
 
 def policy_template(config: TrainConfig):
@@ -145,9 +129,10 @@ def one_seed_program(program):
     return run
 
 
-def chunk_runner(setup: Setup):
+def chunk_runner(setup: Setup) -> ChunkRunner:
     """``(runner_state, count) -> (runner_state, metrics[count, seeds])``: ``count <= K`` PPO updates
-    of every seed (the runner state seed axis first; several seeds vmapped, one by ``one_seed_program``).
+    of every seed (the runner state seed axis first; several seeds vmapped, one by ``one_seed_program``);
+    its ``compile(runner_state)`` compiles ahead of the first chunk (``ChunkRunner``).
 
     On a GPU one jitted ``lax.scan`` of K (``updates_per_chunk``) updates serves every chunk,
     the shorter last one included: updates past ``count`` are skipped by a real branch (the
@@ -160,7 +145,7 @@ def chunk_runner(setup: Setup):
     one_seed = setup.config.num_seeds == 1
     pure_update = trainer.pure_update if one_seed else trainer.pure_update_seeds
     if trainer.unroll_epochs:
-        update = jax.jit(pure_update)
+        update = AheadOfTime(jax.jit(pure_update))
 
         def run_one_by_one(runner_state, count):
             rows = []
@@ -169,26 +154,66 @@ def chunk_runner(setup: Setup):
                 rows.append(metrics)
             return runner_state, jax.tree_util.tree_map(lambda *values: jnp.stack(values), *rows)
 
-        return one_seed_program(run_one_by_one) if one_seed else run_one_by_one
+        def compile_update(runner_state):
+            update.compile(runner_state, setup.env_params)
 
-    def run(runner_state, env_params, count):
-        def update(state):
-            return pure_update(state, env_params)
+        program, compile_program = run_one_by_one, compile_update
+    else:
+        def run(runner_state, env_params, count):
+            def update(state):
+                return pure_update(state, env_params)
 
-        metrics_shape = jax.eval_shape(update, runner_state)[1]
+            metrics_shape = jax.eval_shape(update, runner_state)[1]
 
-        def body(state, index):
-            return jax.lax.cond(index < count, update,
-                                lambda s: (s, jax.tree_util.tree_map(lambda m: jnp.zeros(m.shape, m.dtype),
-                                                                     metrics_shape)), state)
+            def body(state, index):
+                return jax.lax.cond(index < count, update,
+                                    lambda s: (s, jax.tree_util.tree_map(lambda m: jnp.zeros(m.shape, m.dtype),
+                                                                         metrics_shape)), state)
 
-        return jax.lax.scan(body, runner_state, jnp.arange(size))
+            return jax.lax.scan(body, runner_state, jnp.arange(size))
 
-    # No buffer donation: a Ctrl-C lands while a chunk runs, and the state it started from must
-    # still be readable then to be saved (the runner state is small next to the GPU's memory).
-    compiled = jax.jit(run)
+        # No buffer donation: a Ctrl-C lands while a chunk runs, and the state it started from must
+        # still be readable then to be saved (the runner state is small next to the GPU's memory).
+        compiled = AheadOfTime(jax.jit(run))
 
-    def run_chunk(runner_state, count):
-        return compiled(runner_state, setup.env_params, jnp.int32(count))
+        def run_chunk(runner_state, count):
+            return compiled(runner_state, setup.env_params, jnp.int32(count))
 
-    return one_seed_program(run_chunk) if one_seed else run_chunk
+        def compile_chunk(runner_state):
+            compiled.compile(runner_state, setup.env_params, jnp.int32(size))
+
+        program, compile_program = run_chunk, compile_chunk
+    if one_seed:
+        return ChunkRunner(one_seed_program(program), lambda runner_state: compile_program(_first_seed(runner_state)))
+    return ChunkRunner(program, compile_program)
+
+
+class AheadOfTime:
+    """A jitted function compiled once, ahead of its first call when asked (``compile(*arguments)``), so that
+    a caller can announce and time the compilation apart from the run (``jaxcam.progress.compiling``); every
+    call then runs that compiled program."""
+
+    def __init__(self, jitted):
+        self.jitted, self.executable = jitted, None
+
+    def compile(self, *arguments):
+        if self.executable is None:
+            self.executable = self.jitted.lower(*arguments).compile()
+        return self.executable
+
+    def __call__(self, *arguments):
+        return self.compile(*arguments)(*arguments)
+
+
+class ChunkRunner:
+    """``runner(runner_state, count)`` -> (runner_state, metrics[count, seeds]); ``runner.compile(runner_state)``
+    compiles its program ahead of the first chunk (which otherwise compiles it), once per process."""
+
+    def __init__(self, run, compile_program):
+        self._run, self._compile = run, compile_program
+
+    def __call__(self, runner_state, count):
+        return self._run(runner_state, count)
+
+    def compile(self, runner_state) -> None:
+        self._compile(runner_state)

@@ -12,9 +12,8 @@ import jax
 import numpy as np
 
 from jaxcam import distributed, evaluate
-from jaxcam.agents import Agent
-from jaxcam.config import AgentConfig
 from jaxcam.episodes import subset
+from jaxcam.scenario import ScenarioConfig
 from jaxcam.training import TrainConfig, build, initial_runner_state, place
 
 CONFIG = TrainConfig.flat(family="procgen", split="train", num_scenes=4, num_train_episodes=8, num_envs=8,
@@ -37,9 +36,8 @@ def evaluation(devices: int):
     episode_set = subset(evaluate.episode_set_for("transfer", "test", 3), 8)
     mesh = distributed.make_mesh(devices)
     # The oracle ends its episodes within the budget, so every metric is taken.
-    summary = evaluate.evaluate_agent(Agent.parse("oracle+random"), "transfer", "test", episode_set, seeds=(0,),
-                                      num_steps=300, batch_size=8, agent_config=AgentConfig(), progress=False,
-                                      mesh=mesh)
+    summary = evaluate.evaluate_agent("oracle+random", ScenarioConfig(family="transfer", split="test"), episode_set,
+                                      seeds=(0,), num_steps=300, batch_size=8, progress=False, mesh=mesh)
     return {name: summary[name] for name in evaluate.METRICS}, summary["curves"]
 
 
