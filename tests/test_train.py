@@ -7,6 +7,7 @@ import dataclasses
 import json
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -106,11 +107,18 @@ def test_one_seed_trains_bit_for_bit_as_the_bare_ppo_update(straight_run):
         np.testing.assert_array_equal(trained, np.asarray(bare))
 
 
-def test_resume_after_ctrl_c_continues_exactly(straight_run, tmp_path):
+def test_resume_after_ctrl_c_continues_exactly(straight_run, tmp_path, capsys):
     straight, _ = straight_run
     config = _config(tmp_path / "resumed")
     with pytest.raises(KeyboardInterrupt):
         train(config, interrupt_after_chunks=1)
+    # The run said, before its first update, what each checkpoint weighs: the file it wrote.
+    size = re.search(r"^checkpoint: ([\d.]+) MB each \(weights ([\d.]+) MB", capsys.readouterr().err, re.MULTILINE)
+    assert size, "no checkpoint size line"
+    assert float(size.group(1)) == pytest.approx((tmp_path / "resumed" / checkpoint.CHECKPOINT).stat().st_size / 1e6,
+                                                 abs=0.05)
+    assert float(size.group(2)) == pytest.approx((tmp_path / "resumed" / checkpoint.POLICY).stat().st_size / 1e6,
+                                                 abs=0.05)
     info = json.loads((tmp_path / "resumed" / checkpoint.CHECKPOINT_INFO).read_text())
     assert info["update_index"] == 2  # Ctrl-C saved the state it had reached
     train(config)
@@ -205,6 +213,17 @@ def test_out_naming_a_file_is_refused_at_once(tmp_path, no_build, capsys):
     assert "is a file, not a directory" in capsys.readouterr().err
     assert entry_point.main(_arguments(tmp_path / "file" / "run")) == 2
     assert "which is a file" in capsys.readouterr().err
+
+
+def test_out_holding_other_files_is_refused_at_once(tmp_path, no_build, capsys):
+    mine = tmp_path / "mine"
+    (mine / "data").mkdir(parents=True)
+    (mine / "notes.txt").write_text("mine")
+    assert entry_point.main(_arguments(mine)) == 2
+    error = capsys.readouterr().err.strip()
+    assert error == (f"error: --out {mine} holds files that are not a training run's (data, notes.txt); choose a "
+                     f"new or empty directory, e.g. --out {mine / 'run'}")
+    assert sorted(path.name for path in mine.iterdir()) == ["data", "notes.txt"]  # untouched, no lock left
 
 
 def test_a_finished_run_reruns_to_run_complete(straight_run, tmp_path, no_build, capsys):

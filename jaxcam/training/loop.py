@@ -73,6 +73,8 @@ def _train(config: TrainConfig, run_dir: RunDirectory, resume: bool, start: floa
     else:
         run_dir.write_config(config)
     runner_state = place(setup, runner_state)
+    if done_updates < ppo.num_updates:
+        print(checkpoint_size_line(runner_state, config), file=sys.stderr)
     tensorboard = TensorBoard(run_dir.path)
     evaluator = periodic_evaluator(config, setup) if config.eval_every else None
     last_checkpoint = done_updates
@@ -186,6 +188,19 @@ def _finish(config: TrainConfig, run_dir: RunDirectory, start: float) -> dict:
 def _draw_learning_curves(run_dir: RunDirectory) -> None:
     learning_curves(run_dir.path, [directory.path for directory in run_dir.seed_directories],
                     [f"seed {seed}" for seed in run_dir.seeds])
+
+
+def checkpoint_size_line(runner_state, config: TrainConfig) -> str:
+    """What each checkpoint of the run will weigh (``checkpoint.npz`` holds the whole runner state, uncompressed:
+    the weights, Adam's two moments, and every env's state with its map), and how often it is written."""
+    def megabytes(tree) -> float:
+        return sum(np.dtype(leaf.dtype).itemsize * np.size(leaf) for leaf in jax.tree_util.tree_leaves(tree)) / 1e6
+
+    total, weights, envs = megabytes(runner_state), megabytes(runner_state.params), megabytes(runner_state.env_state)
+    return (f"checkpoint: {total:,.1f} MB each (weights {weights:,.1f} MB, the optimiser's state "
+            f"{megabytes(runner_state.opt_state):,.1f} MB, the {config.ppo.num_envs} envs' states and maps "
+            f"{envs:,.1f} MB), written to {config.out} every {config.checkpoint_every:,} frames and at the end, "
+            f"policy.npz {weights:,.1f} MB")
 
 
 # -------------------------------------------------------------------------- records of a chunk

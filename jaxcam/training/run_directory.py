@@ -22,7 +22,8 @@ The guarantees (each checked by a fault-injection test in ``tests/test_run_direc
    taken over, and that is said.
 2. **Never overwritten unasked.** A directory that holds a run is only started over with
    ``--overwrite`` / ``--no-resume``, and then its files first move to ``DIR/previous-<time>/``; a config
-   that does not match the directory's, or a damaged checkpoint, is refused before the setup's minute.
+   that does not match the directory's, a damaged checkpoint, or a directory of files no run wrote, is
+   refused before the setup's minute.
 3. **No record lost, none twice.** Records are fsynced (``log``) before the checkpoint that covers
    them is written (``save``), and the checkpoint carries a copy of every journal as it stood. On
    resume (``repair_journals``) a torn last line, a damaged line or a missing one is reported in one
@@ -178,6 +179,7 @@ class RunDirectory:
         for a directory that can not be used as it is."""
         self.check_usable()
         files = self.run_files()
+        self.check_no_other_files()
         if not files:
             return FRESH
         if not config.resume or config.overwrite:
@@ -202,6 +204,23 @@ class RunDirectory:
         raise ValueError(f"{self.path} holds a training run ({', '.join(files)}) but no {checkpoint.CHECKPOINT} to "
                          f"resume from; pass --overwrite to move its files into {self.path / PREVIOUS_PREFIX}<time>/ "
                          "and start over, or choose another --out")
+
+    def other_files(self) -> list[str]:
+        """Entries of the directory that no training run wrote (hidden ones, the lock and the folders of
+        runs moved aside left out), sorted."""
+        if not self.path.is_dir():
+            return []
+        return sorted(entry.name for entry in self.path.iterdir()
+                      if not (_is_run_file(entry.name) or entry.name.startswith((".", PREVIOUS_PREFIX))))
+
+    def check_no_other_files(self) -> None:
+        """ValueError if the directory holds files a run did not write: a run would scatter its files among
+        them (and ``--overwrite`` would then move only its own), so it gets a directory of its own."""
+        others = self.other_files()
+        if others and not self.run_files():
+            shown = ", ".join(others[:5]) + (f" and {len(others) - 5} more" if len(others) > 5 else "")
+            raise ValueError(f"--out {self.path} holds files that are not a training run's ({shown}); choose a new "
+                             f"or empty directory, e.g. --out {self.path / 'run'}")
 
     def _stopped_before_first_checkpoint(self, config: TrainConfig) -> bool:
         """Whether metrics.jsonl holds no update past the first checkpoint of the run that wrote it
