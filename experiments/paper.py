@@ -14,8 +14,14 @@ The CPU steps need no GPU and no trained policy (only the small files committed 
 - ``expo-tables``: ``python -m experiments.expo_tables --runs experiments/results/runs`` (Tables 1,
   2, 3 with EXPO, motor use, ``all_runs.md``, ``expo_learning_curves.png``);
 - ``partial-curves``: the learning curves of the stopped first H100 run;
-- ``ppo-cartpole``: ``python -m experiments.ppo_cartpole`` (retrains, about a minute; needs gymnax);
+- ``ppo-cartpole``: ``python -m experiments.ppo_cartpole`` into ``build/paper/`` (retrains, a few minutes; needs
+  gymnax), then says whether it learned what ``experiments/results/ppo_cartpole.json`` records, seed by seed;
 - ``scene-gallery``, ``rgbd-example``, ``pictures``: the pictures in ``docs/images/``.
+
+Everything the steps write into the tree is fixed by the code, the committed files and the seeds (the
+tables' headers name the device their evaluations ran on; the pictures play seeded episodes), so a run
+on a fresh clone leaves ``git status`` clean; what depends on the machine (training times, the commit)
+goes to ``build/paper/``.
 
 Everything else (the evaluations behind the rule-camera tables, the training runs, the reward
 term tables that need trained policies, the benchmarks) needs a GPU or a long CPU run: its
@@ -36,6 +42,9 @@ from pathlib import Path
 
 RESULTS = Path("experiments/results")
 IMAGES = Path("docs/images")
+# Where a step writes what depends on the machine (times, the commit): outside the tracked tree, so that a run of
+# every step leaves `git status` clean.
+SCRATCH = Path("build/paper")
 PARTIAL_RUN = "expo_occant_h100_partial"
 
 
@@ -107,11 +116,22 @@ def _partial_curves(results: Path, images: Path) -> None:
 
 
 def _ppo_cartpole(results: Path, images: Path) -> None:
+    """Retrains into the scratch folder (its times and commit are the machine's, not the tree's) and checks the
+    learning numbers against the committed table."""
     _need("gymnax", "test")
     _need("matplotlib", "viz")
     from experiments import ppo_cartpole
 
-    ppo_cartpole.main(["--out", str(results / "ppo_cartpole")])
+    out = SCRATCH / "ppo_cartpole"
+    ppo_cartpole.main(["--out", str(out)])
+    committed = RESULTS / "ppo_cartpole.json"
+    found = ppo_cartpole.differences(json.loads(out.with_suffix(".json").read_text()),
+                                     json.loads(committed.read_text()))
+    if found:
+        print(f"   differs from {committed} (another CPU or JAX version rounds floats otherwise; "
+              f"`python -m experiments.ppo_cartpole` rewrites it): " + "; ".join(found))
+    else:
+        print(f"   reproduces {committed}: every seed learns the same (the times are this machine's, in {out}.md)")
 
 
 def _scene_gallery(results: Path, images: Path) -> None:
@@ -153,8 +173,9 @@ STEPS = (
          "all_runs.md, expo_learning_curves.png", _expo_tables),
     Step("partial-curves", f"jaxcam.viz.learning_curves_figure on experiments/results/{PARTIAL_RUN}",
          f"experiments/results/{PARTIAL_RUN}/learning_curves.png", _partial_curves),
-    Step("ppo-cartpole", "python -m experiments.ppo_cartpole",
-         "experiments/results/ppo_cartpole.md/.json/.png", _ppo_cartpole),
+    Step("ppo-cartpole", f"python -m experiments.ppo_cartpole --out {SCRATCH}/ppo_cartpole",
+         f"{SCRATCH}/ppo_cartpole.md/.json/.png (checked against experiments/results/ppo_cartpole.json)",
+         _ppo_cartpole),
     Step("scene-gallery", "python -m experiments.scene_gallery --output docs/images/scenes.png",
          "docs/images/scenes.png", _scene_gallery),
     Step("rgbd-example", "python -m experiments.rgbd_example", "docs/images/rgbd_example.png", _rgbd_example),

@@ -80,6 +80,27 @@ def run_seed(compiled_train, env, env_params, network, seed: int) -> dict:
     }
 
 
+# What a seed's run learns: fixed by the code, the seed, the JAX version and the CPU's float rounding (the
+# times are the machine's).
+LEARNING_FIELDS = ("frames_to_target", "frames_to_stay_above_target", "final_mean_return", "final_stochastic_return",
+                   "final_greedy_return")
+
+
+def differences(record: dict, committed: dict) -> list[str]:
+    """What ``record`` (a run's OUT.json) learned otherwise than ``committed`` (the committed table's), seed by seed:
+    empty when it reproduces it."""
+    theirs = {row["seed"]: row for row in committed["results"]}
+    found = []
+    for row in record["results"]:
+        other = theirs.get(row["seed"])
+        if other is None:
+            found.append(f"seed {row['seed']} is not in the committed table")
+            continue
+        found += [f"seed {row['seed']} {name}: {row[name]} here, {other.get(name)} committed"
+                  for name in LEARNING_FIELDS if row[name] != other.get(name)]
+    return found
+
+
 def markdown(results: list[dict], header: str) -> str:
     lines = [header, "",
              "| seed | frames to 475 | stays >= 475 from | final mean return | final stochastic | final greedy "
@@ -140,7 +161,9 @@ def main(argv=None) -> None:
     device = device_description()
     revision = commit()
     header = (f"jaxcam.ppo on gymnax CartPole-v1, PureJaxRL's CartPole settings, {CARTPOLE_CONFIG.total_frames:,} "
-              f"frames per seed; device {device}; commit {revision}.\n\n"
+              f"frames per seed (seeds {', '.join(map(str, arguments.seeds))}: jax.random.key(seed)); device {device}, "
+              f"jax {jax.__version__}; commit {revision}. The learning columns are fixed by the code, the seed, the "
+              "JAX version and the CPU (its float rounding); the times are the machine's.\n\n"
               f"Command: `{command}`\n\n"
               f"'frames to 475' and 'final mean return': mean return of the (stochastic) training episodes that "
               f"finished in the last {WINDOW} updates ({WINDOW * CARTPOLE_CONFIG.batch_size:,} frames); 'stays >= 475 "

@@ -1,5 +1,6 @@
 """``python -m experiments.paper``: lists its steps, and its cheap steps rebuild the committed tables."""
 
+import json
 import shutil
 from pathlib import Path
 
@@ -32,3 +33,24 @@ def test_cheap_steps_rebuild_the_committed_tables(tmp_path, monkeypatch):
                  "table3_with_expo.md", "motor_use.md", "all_runs.md"):
         assert _body((tmp_path / name).read_text()) == _body((RESULTS / name).read_text()), name
     assert (tmp_path / "expo_learning_curves.png").stat().st_size > 0
+
+
+def test_every_table_the_planner_step_draws_has_its_picture_committed():
+    # `make paper` draws a curves figure beside each evaluation table; a missing one would be a new file.
+    for path in paper.evaluation_tables(RESULTS):
+        assert path.with_suffix(".png").exists(), f"{path.with_suffix('.png')} is drawn by make paper: commit it"
+
+
+def test_the_cartpole_check_compares_what_a_run_learns_not_its_times():
+    from experiments import ppo_cartpole
+
+    committed = json.loads((RESULTS / "ppo_cartpole.json").read_text())
+    again = json.loads(json.dumps(committed))
+    for row in again["results"]:
+        row["wall_seconds"] *= 3  # another machine's times
+    assert ppo_cartpole.differences(again, committed) == []
+    again["results"][1]["frames_to_target"] += 512
+    assert ppo_cartpole.differences(again, committed) == [
+        f"seed 1 frames_to_target: {committed['results'][1]['frames_to_target'] + 512} here, "
+        f"{committed['results'][1]['frames_to_target']} committed"]
+    assert str(paper.SCRATCH) in next(step.writes for step in paper.STEPS if step.name == "ppo-cartpole")
