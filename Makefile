@@ -1,7 +1,7 @@
 # jaxcam: common tasks. `make setup` once, then `make test`.
 PYTHON ?= .venv/bin/python
 
-.PHONY: setup test lint bench paper clean
+.PHONY: setup test test-quick lint bench paper clean
 
 setup:
 	python3 -m venv .venv
@@ -13,6 +13,10 @@ setup:
 # so on CI's 2 cores this takes about half the time of a plain `pytest`.
 test:
 	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile
+
+# The quick subset: every test but those marked slow (the trainings and the long evaluations).
+test-quick:
+	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile -m "not slow"
 
 lint:
 	$(PYTHON) -m ruff check jaxcam tests benchmarks experiments
