@@ -2,8 +2,9 @@
 
 The camera network (``jaxcam.agents.networks``) learns on ``PlannerCameraEnv`` (the planner
 drives the body; the camera policy's only action is the camera's; reward = paper Eq. 1's camera
-reward) with ``jaxcam.ppo``. Defaults: EXPO + occant on houseexpo train, 3-ON, 2 M frames,
-the PPO settings of paper Suppl. E. Example::
+reward) with ``jaxcam.ppo``. Defaults: EXPO + occant on houseexpo train, 3-ON, 3.69 M frames,
+the PPO settings of paper Suppl. E where the authors' code agrees (docs/design/ppo.md); sized for a
+GPU (the README's CPU section has a run of minutes). Example::
 
     python -m jaxcam.train --agent occant+expo --total-frames 2000000 --num-envs 128 --seed 0 \\
         --out runs/expo-occant
