@@ -356,6 +356,14 @@ def test_planner_agents_call_found_themselves_by_default_and_end_to_end_ones_do_
     assert TrainConfig().episode_found_rule == "agent"
     assert TrainConfig.flat(agent="ddppo+fixed").episode_found_rule == "oracle"
     assert TrainConfig.flat(found_rule="oracle").episode_found_rule == "oracle"
+    # The shared scenario leaves the rule to the agent until one is asked for.
+    from jaxcam.scenario import ScenarioConfig
+
+    assert ScenarioConfig().found_rule is None
+    assert ScenarioConfig().for_agent(Agent.parse("occant+heuristic")).found_rule == "agent"
+    assert ScenarioConfig().for_agent(Agent.parse("ddppo+fixed")).found_rule == "oracle"
+    assert ScenarioConfig(found_rule="oracle").for_agent(Agent.parse("fbe+fixed")).found_rule == "oracle"
+    assert TrainConfig().evaluation_scenario("transfer", "test").options(("found_rule",)) == " --found-rule agent"
 
 
 def test_unknown_names_are_clear_errors():
