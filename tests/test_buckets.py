@@ -140,8 +140,10 @@ def test_a_short_training_run_on_the_bucketed_bank_has_finite_metrics(tmp_path):
 
 
 def test_the_evaluations_of_a_training_run_sweep_in_its_buckets(episode_set):
-    config = TrainConfig.flat(family="houseexpo", split="test", num_scenes=NUM_SCENES, num_buckets=2, num_envs=4,
-                              hidden_size=16, map_channels=(8, 8, 8), map_features=32, progress=False).validate()
+    # The run's goal count is the episode set's: the evaluation plays the training's scenario.
+    config = TrainConfig.flat(family="houseexpo", split="test", num_goals=episode_set.num_goals,
+                              num_scenes=NUM_SCENES, num_buckets=2, num_envs=4, hidden_size=16,
+                              map_channels=(8, 8, 8), map_features=32, progress=False).validate()
     evaluator = evaluation.final_evaluator(config, config.parsed_agent, policy_template(config), None, "houseexpo",
                                            episode_set)
     assert [p.scenes.shape for p in evaluator.bucket_params] == [(88, 88), (176, 88)]
