@@ -1,11 +1,8 @@
 """``jaxcam.make``: build an environment and its params from names (gymnax's ``make`` habit).
 
-Scene families (``SceneConfig``): ``houseexpo`` (real plans; train / val / test), ``procgen``
-(procedural houses; train / val / test seeds disjoint) and ``transfer`` (a second, open-plan
-procedural style, test only, for transfer without fine-tuning) and ``large`` (the procgen style
-on a grid four times the area with more rooms and clutter, test only: the harder test
-condition). Episodes come from a saved
-evaluation set (``episode_set=``) or are sampled on the scenes from a seed.
+Scene families (``jaxcam.scenes.families``: ``houseexpo``, ``procgen``, ``transfer``, ``large``; ``FAMILIES``
+is re-exported here). Episodes come from a saved evaluation set (``episode_set=``) or are sampled on the
+scenes from a seed.
 """
 
 from __future__ import annotations
@@ -17,8 +14,9 @@ from jaxcam import episodes as episode_module
 from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig, WorldConfig
 from jaxcam.env import EnvConfig, EnvParams, MultiON
 from jaxcam.scenes import PROCGEN_FAMILIES, SceneBank, houseexpo, make_bank, procgen_split
+from jaxcam.scenes.families import FAMILIES
 
-FAMILIES = ("houseexpo", "procgen", "transfer", "large")  # new families go last: seeds derive from the index
+__all__ = ["FAMILIES", "NOISE_FIELDS", "check_geometry", "load_scenes", "make", "with_noise"]
 DEFAULT_PROCEDURAL_SCENES = 64  # scenes of a procedural split when not told (ours)
 BANK_MULTIPLE = 8  # bank shapes are rounded up to this many cells (ours)
 # The noise options of make(), each a field of the core config part it names (off by default).
@@ -72,6 +70,7 @@ def make(
     config: EnvConfig | None = None,
     progress: bool = False,
     embodiment: str | None = None,
+    scenes: SceneBank | None = None,
     **overrides,
 ) -> tuple[MultiON, EnvParams]:
     """``(env, params)`` for ``name`` (only ``"MultiON"``).
@@ -84,7 +83,9 @@ def make(
     ``turn_noise_degrees`` of ``WorldConfig``, ``depth_noise`` of ``SensorConfig``, ``pose_noise`` of
     ``MapConfig``). ``embodiment``: the move step (``EnvConfig.embodiment``):
     "grid" (exact grid kinematics) or "mjx" (a MuJoCo-MJX base with a panning camera; needs
-    ``pip install jaxcam[mjx]``); None keeps the config's (default "grid").
+    ``pip install jaxcam[mjx]``); None keeps the config's (default "grid"). ``scenes``: a bank of your own
+    scenes (``jaxcam.scenes.make_bank``, at the env's cell size) instead of the family's split, which then
+    only names them.
     """
     if name != "MultiON":
         raise ValueError(f"unknown environment {name!r}; jaxcam provides 'MultiON'")
@@ -107,18 +108,19 @@ def make(
     env = MultiON(config)  # validates the config; an MJX embodiment without the extra stops here
     if episode_set is not None and not isinstance(episode_set, episode_module.EpisodeSet):
         episode_set = episode_module.EpisodeSet.load(episode_set)
-    if episode_set is not None and episode_set.origin not in (None, f"{family}/{split}"):
+    if scenes is None and episode_set is not None and episode_set.origin not in (None, f"{family}/{split}"):
         raise ValueError(f"the episode set was made on {episode_set.origin} scenes, not {family}/{split}; load the "
                          f"set of {family}/{split}, or make the env with the family and split of the set")
     if episode_set is not None and num_scenes is None:
         num_scenes = len(episode_set.scene_names)  # the set names the scenes it was made on
-    scenes = load_scenes(family, split, num_scenes, world=config.core.world)
+    where, fix = (f"{family}/{split}", "this family and split") if scenes is None else ("the scenes given", "them")
+    if scenes is None:
+        scenes = load_scenes(family, split, num_scenes, world=config.core.world)
     check_geometry(scenes, config.core.world)
     if episode_set is not None:
         episode_set.check_compatible(config.episode.num_goals, scenes.shape, scenes.cell_size)
         if tuple(episode_set.scene_names) != tuple(scenes.names):
-            raise ValueError("the episode set was made on other scenes than "
-                             f"{family}/{split}; load the set made for this family and split")
+            raise ValueError(f"the episode set was made on other scenes than {where}; load the set made for {fix}")
         fields = episode_module.goal_fields(episode_set, scenes.navigable, progress=progress)
     else:
         episode_set, fields = episode_module.sample_episodes(

@@ -17,11 +17,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxcam import buckets, registry
-from jaxcam.agents import Agent
-from jaxcam.config import AgentConfig, CoreConfig, EpisodeConfig, MapConfig, WorldConfig
+from jaxcam.config import CoreConfig, EpisodeConfig, MapConfig, WorldConfig
 from jaxcam.env import EnvConfig
 from jaxcam.episodes import sample_episodes
 from jaxcam.evaluate import Evaluator
+from jaxcam.scenario import ScenarioConfig
 from jaxcam.training import TrainConfig, evaluation, train
 from jaxcam.training.setup import policy_template
 
@@ -43,8 +43,9 @@ def test_bucketed_evaluation_gives_the_padded_per_episode_results(episode_set):
     # extent, this failed (SPL 0.646 padded against 0.603 bucketed on one episode at 150 steps).
     summaries = []
     for num_buckets in (1, 2):
-        evaluator = Evaluator(Agent.parse("occant+heuristic"), "houseexpo", "test", episode_set, num_steps=150,
-                              batch_size=64, agent_config=AgentConfig(), progress=False, num_buckets=num_buckets)
+        scenario = ScenarioConfig(family="houseexpo", split="test", num_goals=episode_set.num_goals)
+        evaluator = Evaluator("occant+heuristic", scenario, episode_set,
+                              num_steps=150, batch_size=64, progress=False, num_buckets=num_buckets)
         assert len(evaluator.bucket_params) == num_buckets
         summaries.append(evaluator(seeds=(0,)))
     padded, bucketed = summaries
@@ -139,8 +140,10 @@ def test_a_short_training_run_on_the_bucketed_bank_has_finite_metrics(tmp_path):
 
 
 def test_the_evaluations_of_a_training_run_sweep_in_its_buckets(episode_set):
-    config = TrainConfig.flat(family="houseexpo", split="test", num_scenes=NUM_SCENES, num_buckets=2, num_envs=4,
-                              hidden_size=16, map_channels=(8, 8, 8), map_features=32, progress=False).validate()
+    # The run's goal count is the episode set's: the evaluation plays the training's scenario.
+    config = TrainConfig.flat(family="houseexpo", split="test", num_goals=episode_set.num_goals,
+                              num_scenes=NUM_SCENES, num_buckets=2, num_envs=4, hidden_size=16,
+                              map_channels=(8, 8, 8), map_features=32, progress=False).validate()
     evaluator = evaluation.final_evaluator(config, config.parsed_agent, policy_template(config), None, "houseexpo",
                                            episode_set)
     assert [p.scenes.shape for p in evaluator.bucket_params] == [(88, 88), (176, 88)]
