@@ -24,72 +24,18 @@ import argparse
 import collections
 import gzip
 import json
-import re
 import tempfile
 from pathlib import Path
 
 import jax
 
 from benchmarks.harness import ResultWriter, block, keeping_rows
+from benchmarks.traffic import hlo_sources
 from jaxcam.ppo import PPOConfig, seed_slice
 from jaxcam.training import TrainConfig, build, initial_runner_state
 
 COLUMNS = ["benchmark", "variant", "rank", "operation", "source", "milliseconds", "share"]
 CONTROL_FLOW = ("while", "conditional", "call", "command_buffer")  # time of their bodies, counted there
-
-_METADATA = re.compile(r'^\s*(?:ROOT\s+)?%?(?P<name>[\w.\-]+)\s*=.*?metadata=\{(?P<metadata>[^}]*)\}')
-_TABLE_ROW = re.compile(r'^(\d+)\s+(.*)$')
-
-
-def _tables(hlo_text: str) -> dict[str, dict[int, str]]:
-    """The FileNames, FunctionNames, FileLocations and StackFrames tables at the head of a module's text."""
-    tables: dict[str, dict[int, str]] = {}
-    current = None
-    for line in hlo_text.splitlines():
-        if line in ("FileNames", "FunctionNames", "FileLocations", "StackFrames"):
-            current = tables.setdefault(line, {})
-        elif current is not None and (match := _TABLE_ROW.match(line)):
-            current[int(match.group(1))] = match.group(2)
-        elif line.strip() == "" or line.startswith(("HloModule", "%", "ENTRY")):
-            current = None if line.startswith(("%", "ENTRY")) else current
-    return tables
-
-
-def _frame_source(tables, frame_id: int) -> str:
-    """"file:line function" of the innermost frame in jaxcam (else the innermost) of a stack frame."""
-    files, functions = tables.get("FileNames", {}), tables.get("FunctionNames", {})
-    locations, frames = tables.get("FileLocations", {}), tables.get("StackFrames", {})
-    chain, seen = [], set()
-    while frame_id in frames and frame_id not in seen:
-        seen.add(frame_id)
-        fields = dict(re.findall(r"(\w+)=(\d+)", frames[frame_id]))
-        location = dict(re.findall(r"(\w+)=(\d+)", locations.get(int(fields.get("file_location_id", 0)), "")))
-        if location:
-            file_name = files.get(int(location["file_name_id"]), "?").strip('"')
-            function = functions.get(int(location["function_name_id"]), "?").strip('"')
-            chain.append((file_name, f"{Path(file_name).name}:{location['line']} {function}"))
-        # Parent ids are printed one above the frame they name (0: none), as the module's
-        # text writes them (frame 2 of "<module> -> f" reads parent_frame_id=2 for frame 1).
-        frame_id = int(fields.get("parent_frame_id", 0)) - 1
-    ours = [text for file_name, text in chain if "/jaxcam/" in file_name]
-    return ours[0] if ours else (chain[0][1] if chain else "")
-
-
-def hlo_sources(hlo_text: str) -> dict[str, tuple[str, str]]:
-    """{HLO instruction name: (op_name, "file:line function")} from a compiled module's text."""
-    tables = _tables(hlo_text)
-    sources = {}
-    for line in hlo_text.splitlines():
-        match = _METADATA.match(line)
-        if not match:
-            continue
-        metadata = match.group("metadata")
-        op_name = re.search(r'op_name="([^"]*)"', metadata)
-        frame = re.search(r"stack_frame_id=(\d+)", metadata)
-        where = _frame_source(tables, int(frame.group(1))) if frame else ""
-        sources[match.group("name")] = (op_name.group(1) if op_name else "", where)
-    return sources
-
 
 def operation_times(trace_directory: Path) -> collections.Counter:
     """Microseconds per HLO operation in the newest Perfetto trace under ``trace_directory``."""

@@ -1,0 +1,40 @@
+"""The memory-traffic reading of compiled programs (benchmarks.traffic), on programs whose traffic is known."""
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from benchmarks.traffic import compiled_traffic
+
+
+def test_a_loop_costs_its_trip_count_times_its_body():
+    """XLA's cost analysis counts a loop's body once; the traffic reading multiplies it."""
+    grid = jnp.zeros((500, 500), jnp.float32)
+    once = compiled_traffic(jax.jit(lambda x: x * 2 + 1, donate_argnums=0), (grid,)).total
+    ten = compiled_traffic(jax.jit(lambda x: lax.fori_loop(0, 10, lambda _, v: v * 2 + 1, x), donate_argnums=0),
+                           (grid,)).total
+    assert once == 2 * grid.size * 4  # read and written once
+    assert abs(ten - 10 * once) <= 0.01 * ten
+
+
+def test_an_in_place_window_write_moves_its_window_not_its_grid():
+    """Under vmap a dynamic_update_slice becomes a scatter that XLA's analysis charges whole."""
+    maps = jnp.zeros((8, 400, 400), jnp.uint8)
+    boxes = jnp.ones((8, 64, 64), jnp.uint8)
+    corners = jnp.arange(8, dtype=jnp.int32)
+    write = jax.vmap(lambda grid, box, corner: lax.dynamic_update_slice(grid, box, (corner, corner)))
+    moved = compiled_traffic(jax.jit(write, donate_argnums=0), (maps, boxes, corners)).total
+    assert moved < 4 * boxes.size  # the boxes and the windows they replace, not the 1.28 MB of maps
+
+
+def test_a_stencil_reads_its_input_once():
+    """Nine shifted slices of one padded array read it once, not nine times (here XLA makes the pad a
+    kernel of its own: pad read + written, stencil read + written, about 5 passes of the grid)."""
+    grid = jnp.zeros((300, 300), jnp.float32)
+
+    def stencil(x):
+        padded = jnp.pad(x, 1)
+        return sum(padded[1 + a: 301 + a, 1 + b: 301 + b] for a in (-1, 0, 1) for b in (-1, 0, 1))
+
+    moved = compiled_traffic(jax.jit(stencil), (grid,)).total
+    assert moved < 6 * grid.size * 4
