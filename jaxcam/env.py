@@ -387,6 +387,15 @@ class MultiON:
         and the planners treat cells past it as off the grid, so nothing depends on the padding."""
         return params.scenes.extent[params.episodes.scene_index[state.episode_index]]
 
+    def box_origins(self, state: EnvState) -> jax.Array:
+        """int32[C, 2]: the first cell of the box each camera's mapper wrote on the step that led to
+        ``state`` (``mapping.box_origin``; C cameras, ``EnvConfig.camera_offsets``): nothing else of the
+        global map changed (the incremental planner derives its masks there only)."""
+        core = self.config.core
+        shape = state.global_map.shape
+        return jnp.stack([mapping.box_origin(shape, pose.position, pose.camera_heading, core)
+                          for pose in self._camera_poses(state.pose)])
+
     def _angle_to_heuristic(self, pose, result):
         camera_angle = heading_radians(pose.camera_heading.astype(jnp.float32), self.config.core.world)
         return angle_between(camera_angle, result.theta_star)

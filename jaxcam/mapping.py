@@ -174,6 +174,24 @@ def box_shape(config: CoreConfig) -> tuple[int, int]:
     return _box_geometry(config).shape
 
 
+def box_origin(grid_shape, position, camera_heading, config: CoreConfig) -> jax.Array:
+    """int32[2] (row, col): the grid cell of the box's first cell for a camera pose, the only
+    cells ``update_global_map`` writes being the box (``box_shape``) from there (a grid smaller
+    than the box holds part of it). The planners update what they derive from the map there.
+
+    The box is slid inside the grid near the edges (one shape for all poses): the slid box
+    still holds every in-grid cell of the wanted one.
+    """
+    geometry = _box_geometry(config)
+    box_rows, box_cols = geometry.shape
+    height, width = grid_shape
+    position_cells = jnp.asarray(position, jnp.float32) / jnp.float32(config.world.cell_size)  # (x, y)
+    camera_cell = jnp.floor(position_cells[::-1]).astype(jnp.int32)  # (row, col)
+    heading = jnp.mod(jnp.asarray(camera_heading, jnp.int32), config.world.heading_count)
+    wanted = camera_cell + jnp.asarray(geometry.origin_offsets)[heading]
+    return jnp.clip(wanted, 0, jnp.array([max(0, height - box_rows), max(0, width - box_cols)], jnp.int32))
+
+
 # --------------------------------------------------------------------------- registration
 
 
@@ -227,14 +245,9 @@ def _camera_box(
 ) -> _CameraBox:
     cell_size = config.world.cell_size
     box_rows, box_cols = geometry.shape
-    height, width = grid_shape
     position_cells = jnp.asarray(position, jnp.float32) / jnp.float32(cell_size)  # (x, y)
-    camera_cell = jnp.floor(position_cells[::-1]).astype(jnp.int32)  # (row, col)
     heading = jnp.mod(jnp.asarray(camera_heading, jnp.int32), config.world.heading_count)
-    wanted = camera_cell + jnp.asarray(geometry.origin_offsets)[heading]
-    # Slide the box inside the grid near the edges (one shape for all poses): the slid box
-    # still holds every in-grid cell of the wanted one.
-    origin = jnp.clip(wanted, 0, jnp.array([height - box_rows, width - box_cols], jnp.int32))
+    origin = box_origin(grid_shape, position, camera_heading, config)
     x = (origin[1] + 0.5 - position_cells[0]) + jnp.arange(box_cols, dtype=jnp.float32)  # [cols]
     y = (origin[0] + 0.5 - position_cells[1]) + jnp.arange(box_rows, dtype=jnp.float32)  # [rows]
     cos, sin = jnp.asarray(heading_unit_vectors(config.world))[heading]

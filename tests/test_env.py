@@ -280,3 +280,27 @@ def test_each_episode_opens_with_three_left_turns_of_body_and_camera(setting, ji
     _, state = jax.jit(no_opening.reset_to_episode)(jax.random.PRNGKey(0), params, 0)
     _, state, _, _, _, info = jax.jit(no_opening.step)(jax.random.PRNGKey(1), state, chosen, params)
     assert bool(info["motor_moved"]) and int(state.pose.body_heading) == heading
+
+
+def test_box_origins_cover_every_change_of_the_map_for_each_camera():
+    """``box_origins`` names the box of every camera the step mapped (four with the four-camera rig):
+    the map changed nowhere else (the incremental planner derives its masks there only)."""
+    from jaxcam import mapping
+
+    params, episode_config, _ = _params()
+    for four in (False, True):
+        env = MultiON(EnvConfig(episode=episode_config, four_cameras=four))
+        _, state = jax.jit(env.reset)(jax.random.PRNGKey(1), params)
+        step = jax.jit(env.step)
+        for index in range(4):
+            previous = np.asarray(state.global_map)
+            action = jnp.array([kinematics.FORWARD, kinematics.TURN_CAMERA_LEFT], jnp.int32)
+            _, state, *_ = step(jax.random.PRNGKey(index), state, action, params)
+            origins = np.asarray(env.box_origins(state))
+            assert origins.shape == (4 if four else 1, 2)
+            rows, cols = mapping.box_shape(env.config.core)
+            inside = np.zeros(previous.shape, bool)
+            for row, col in origins:
+                inside[row: row + rows, col: col + cols] = True
+            changed = np.asarray(state.global_map) != previous
+            assert not (changed & ~inside).any()

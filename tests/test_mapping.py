@@ -616,3 +616,25 @@ def test_crops_area_and_register_trace_once_and_vmap_matches_loop():
             np.testing.assert_array_equal(
                 np.asarray(single(maps[index], positions[index], headings[index])), np.asarray(batched[index])
             )
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), mapper=st.sampled_from(sorted(CONFIGS)), size=st.sampled_from([40, 90]))
+def test_the_map_changes_only_inside_the_box_at_box_origin(seed, mapper, size):
+    """What the incremental planner relies on: a map update writes only the box (``box_shape``) at
+    ``box_origin`` of the camera pose, including grids smaller than the box."""
+    config = CONFIGS[mapper]
+    rng = np.random.default_rng(seed)
+    occupancy = room(size, seed)
+    position = free_position(occupancy, rng)
+    pose = Pose(position=jnp.asarray(position, jnp.float32), body_heading=jnp.int32(0),
+                camera_heading=jnp.int32(rng.integers(0, 12)))
+    depths = depth_scan(jnp.asarray(occupancy), pose, config)
+    before = jnp.zeros(occupancy.shape, jnp.uint8)
+    after = np.asarray(mapping.update_global_map(jnp.asarray(occupancy), before, pose, depths, KEY, config))
+    origin = np.asarray(mapping.box_origin(occupancy.shape, pose.position, pose.camera_heading, config))
+    rows, cols = mapping.box_shape(config)
+    inside = np.zeros(occupancy.shape, bool)
+    inside[origin[0]: origin[0] + rows, origin[1]: origin[1] + cols] = True
+    assert after.any()
+    assert not after[~inside].any()
