@@ -254,6 +254,9 @@ class EpisodeConfig:
             f"num_colors must be in [num_goals, 8], got {self.num_colors}",
         )
 
+PLANNERS = ("incremental", "exact")
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """The planner agents and rule-based cameras (paper Sec. 4.2 and 4.4)."""
@@ -267,10 +270,14 @@ class AgentConfig:
     min_depth, so without it a trail of frontiers follows the agent (ours)."""
     relaxations_per_step: int = 1
     """Wavefront rounds run each step on the field being built (ours)."""
-    planning_stride: int = 1
+    planning_stride: int = 2
     """Cells of the built map per planning cell along each axis: 2 runs the wavefront on a grid 2x coarser (4x
     fewer cells, half the sequential sweep), a planning cell navigable when any of its cells is; the agent then
-    follows the field refined onto the map's cells around it. 1 plans on the map itself (ours; issue 15)."""
+    follows the field refined onto the map's cells around it. 1 plans on the map itself (ours; issues 15, 27)."""
+    planner: str = "incremental"
+    """How the fbe / occant planner keeps its masks: "incremental" derives them only where the map and the agent
+    changed this step (jaxcam.agents.incremental); "exact", the reference, recomputes every mask over the whole
+    grid every step (jaxcam.agents.planners.plan). Both plan the same paths (ours; issue 27)."""
     swing_limit_degrees: float = 90.0
     """The `swing` camera sweeps within +- this of the body (paper)."""
     heuristic_tolerance_degrees: float = 15.0
@@ -294,6 +301,7 @@ class AgentConfig:
         # A planning cell is navigable when any of its cells is: past 2, walls as thin as an inflated
         # one (3 cells) could vanish from the planning grid.
         _require(self.planning_stride in (1, 2), f"planning_stride must be 1 or 2 cells, got {self.planning_stride}")
+        _require(self.planner in PLANNERS, f"planner must be one of {PLANNERS}, got {self.planner!r}")
         _require(0 < self.swing_limit_degrees <= 180, "swing_limit_degrees must be in (0, 180]")
         _require(0 <= self.heuristic_tolerance_degrees < 180, "heuristic_tolerance_degrees must be in [0, 180)")
 

@@ -172,8 +172,11 @@ def _jitted_plan(navigation: str, core_config, agent_config):
 
 
 def _plan_setup(house, navigation="occant"):
-    """(wrapped env, params, the start state of episode 0) under the agent's own FOUND."""
-    wrapped, params = _planner_env(house, navigation, "anticipated", found_rule="agent")
+    """(wrapped env, params, the start state of episode 0) under the agent's own FOUND, with the exact
+    planner: these tests hand it whole maps, where the incremental planner reads what a step's mapper
+    box changed (its equivalence on real steps is tested below)."""
+    wrapped, params = _planner_env(house, navigation, "anticipated", found_rule="agent",
+                                   agent_config=AgentConfig(planner="exact"))
     _, state = jax.jit(wrapped.reset_to_episode)(jax.random.PRNGKey(0), params, jnp.int32(0))
     return wrapped, params, state
 
@@ -241,12 +244,125 @@ def test_planners_find_goals_and_metrics_obey_their_bounds(house):
         assert np.all(np.diff(area, axis=1) >= -1e-4), "explored area never shrinks within an episode"
 
 
-def test_planners_on_a_coarser_planning_grid_find_goals(house):
-    coarse = AgentConfig(planning_stride=2)
-    for name in ("occant+fixed", "fbe+fixed"):
-        record, _ = _sweep(house, name, agent_config=coarse)
-        assert record["progress"].mean() >= 0.5, name
-        assert np.all(record["spl"] <= record["success"] + 1e-6)
+def test_planners_on_the_map_cells_find_goals(house):
+    for planner in ("incremental", "exact"):
+        for name in ("occant+fixed", "fbe+fixed"):
+            record, _ = _sweep(house, name, agent_config=AgentConfig(planner=planner, planning_stride=1))
+            assert record["progress"].mean() >= 0.5, (planner, name)
+            assert np.all(record["spl"] <= record["success"] + 1e-6)
+
+
+@functools.cache
+def _planner_rollout(navigation: str, planner: str, stride: int, steps: int):
+    """A jitted rollout under the agent's FOUND, every rule camera, recording per step the navigation
+    action, the found trigger, the goal the followed field was planned for and (incremental) the
+    planning cells' bits, with the exact planner's masks coarsened beside them."""
+    from jaxcam.agents import MAPPER_OF, incremental, planners
+
+    config = EpisodeConfig(num_goals=2, found_rule="agent")
+    core = EnvConfig().core
+    core = core.replace(map=core.map.__class__(mapper=MAPPER_OF[navigation]))
+    env = MultiON(EnvConfig(core=core, episode=config, auto_reset=False, reward="camera"))
+    agent_config = AgentConfig(planner=planner, planning_stride=stride)
+    wrapped = PlannerCameraEnv(env, navigation, agent_config)
+    act = _any_rule_camera(agent_config)
+    world = core.world
+
+    def exact_bits(state, params):
+        """planners.plan's masks over the grid, coarsened as the incremental planner keeps them."""
+        planner_state, env_state = state.planner, state.env
+        shape = env_state.global_map.shape
+        marks = planner_state.marks
+        valid = (marks >> incremental.TAG_SHIFT).astype(jnp.int32) == planner_state.episode_tag
+        bumped, visited = valid & ((marks & incremental.BUMPED) != 0), valid & ((marks & incremental.VISITED) != 0)
+        extent = env.scene_extent(env_state, params)
+        outside = bumped | ((jnp.arange(shape[0])[:, None] >= extent[0]) | (jnp.arange(shape[1])[None, :] >= extent[1]))
+        known = jnp.where(outside, jnp.uint8(2), env_state.global_map)
+        from jaxcam import geodesic
+        free = geodesic.built_map_free(known, world.agent_radius, world.cell_size)
+        agent_cell = planners.position_cell(env_state.pose.position, world.cell_size, shape)
+        frontiers = planners.frontier_cells(known, free, agent_cell, agent_config.frontier_min_distance_cells, visited)
+        open_cells = (known == 0) & ~visited & free
+        return (incremental.NAVIGABLE * planners.coarsen(free, stride) | incremental.FRONTIER
+                * planners.coarsen(frontiers, stride) | incremental.OPEN * planners.coarsen(open_cells, stride))
+
+    def one(params, episode_index, camera_index, key):
+        observation, state = wrapped.reset_to_episode(key, params, episode_index)
+
+        def body(carry, step_key):
+            observation, state, camera_state, done = carry
+            camera_key, env_key = jax.random.split(step_key)
+            action, camera_state = act(camera_index, observation, camera_state, camera_key)
+            observation, state, _, terminated, truncated, info = wrapped.step(env_key, state, action, params)
+            trace = {"action": jnp.where(done, -1, info["navigation_action"]),
+                     "trigger": jnp.where(done, 0, info["found_trigger"]),
+                     "following_goal": jnp.where(done, -2, state.planner.following_goal)}
+            if planner == "incremental":
+                marks = state.planner.marks
+                valid = (marks >> incremental.TAG_SHIFT).astype(jnp.int32) == state.planner.episode_tag
+                trace["visited"] = jnp.where(done, -1, jnp.count_nonzero(valid & ((marks & incremental.VISITED) != 0)))
+                trace["bumped"] = jnp.where(done, -1, jnp.count_nonzero(valid & ((marks & incremental.BUMPED) != 0)))
+                trace["bits_match"] = done | jnp.all(state.planner.blocks == exact_bits(state, params))
+                trace["count_match"] = done | (state.planner.frontier_blocks
+                                               == jnp.count_nonzero(state.planner.blocks & incremental.FRONTIER))
+            else:
+                trace["visited"] = jnp.where(done, -1, jnp.count_nonzero(state.planner.visited))
+                trace["bumped"] = jnp.where(done, -1, jnp.count_nonzero(state.planner.bumped))
+            return (observation, state, camera_state, done | terminated | truncated), trace
+
+        carry = (observation, state, initial_camera_state(), jnp.bool_(False))
+        return jax.lax.scan(body, carry, jax.random.split(key, steps))[1]
+
+    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
+
+
+@pytest.mark.parametrize("navigation", ["fbe", "occant"])
+@pytest.mark.parametrize("stride", [1, 2])
+def test_the_incremental_planner_plans_what_the_exact_one_plans(house, navigation, stride):
+    """The incremental planner (masks derived only where the map and the agent changed) keeps
+    exactly the exact planner's masks, coarsened onto its planning grid, at every step, and so
+    takes the same navigation actions and calls FOUND alike, over every rule camera."""
+    bank, _, _, _ = house
+    config = EpisodeConfig(num_goals=2)
+    episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 4, 11, config,
+                                                   scene_names=bank.names, chunk_size=4)
+    params = EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields))
+    count = len(RULE_CAMERAS) * episode_set.num_episodes
+    episode_index = jnp.tile(jnp.arange(episode_set.num_episodes, dtype=jnp.int32), len(RULE_CAMERAS))
+    camera_index = jnp.repeat(jnp.arange(len(RULE_CAMERAS), dtype=jnp.int32), episode_set.num_episodes)
+    keys = jax.random.split(jax.random.PRNGKey(5), count)
+    traces = {planner: jax.tree_util.tree_map(np.asarray, _planner_rollout(navigation, planner, stride, 160)(
+        params, episode_index, camera_index, keys)) for planner in ("incremental", "exact")}
+    assert traces["incremental"]["bits_match"].all(), "the planning cells' bits left the exact masks"
+    assert traces["incremental"]["count_match"].all()
+    if stride == 2:  # at stride 1 the follower reads a window in local coordinates (rounding may differ)
+        for name in ("action", "trigger", "following_goal", "visited", "bumped"):
+            np.testing.assert_array_equal(traces["incremental"][name], traces["exact"][name], err_msg=name)
+    else:
+        assert (traces["incremental"]["action"] == traces["exact"]["action"]).mean() > 0.95
+
+
+def test_the_incremental_planners_marks_forget_the_previous_episode():
+    """An episode start costs no pass over the grid: the marks of the earlier episode carry its tag
+    and count as unmarked."""
+    from jaxcam.agents import incremental
+    from jaxcam.config import WorldConfig
+    from jaxcam.kinematics import Pose
+
+    world, agent_config = WorldConfig(), AgentConfig()
+    marks = jnp.zeros((40, 40), jnp.uint16)
+    pose = Pose(position=jnp.array([1.6, 1.6]), body_heading=jnp.int32(0), camera_heading=jnp.int32(0))
+    occupancy = jnp.zeros((40, 40), bool)
+    marked = incremental.update_marks(marks, jnp.int32(3), pose, jnp.bool_(False), occupancy, agent_config, world)
+    visited = (np.asarray(marked) & incremental.VISITED) != 0
+    assert visited[20, 20] and not visited[0, 0]
+    # The next episode (tag 4) sees none of them until it marks its own.
+    pose_far = pose.replace(position=jnp.array([0.4, 0.4]))
+    again = np.asarray(incremental.update_marks(marked, jnp.int32(4), pose_far, jnp.bool_(False), occupancy,
+                                                agent_config, world))
+    valid = (again >> incremental.TAG_SHIFT) == 4
+    assert not (valid & ((again & incremental.VISITED) != 0))[20, 20]
+    assert (valid & ((again & incremental.VISITED) != 0))[5, 5]
 
 
 def test_a_refined_coarse_field_is_the_fine_field_within_a_planning_cell():

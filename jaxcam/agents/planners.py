@@ -143,15 +143,26 @@ def local_path_field(following, free, sources, agent_cell, stride: int, radius: 
     follower stopped for good. So the window's distances are recomputed on the map's own cells:
     its border cells keep the refined values, its sources (frontiers or the goal) are 0, and 2r
     relaxations carry them inward around the obstacles (``geodesic.relax_window``). Off the map
-    is +inf."""
-    coarse_radius = -(-radius // stride) + 1
-    coarse = geodesic.centred_window(following, agent_cell // stride, coarse_radius, jnp.inf)
+    is +inf. ``local_path_window`` does it on windows already cut out."""
+    coarse = geodesic.centred_window(following, agent_cell // stride, coarse_window_radius(stride, radius), jnp.inf)
+    return local_path_window(coarse, geodesic.centred_window(free, agent_cell, radius, False),
+                             geodesic.centred_window(sources, agent_cell, radius, False), agent_cell, stride, radius)
+
+
+def coarse_window_radius(stride: int, radius: int = LOCAL_RADIUS) -> int:
+    """Planning cells around the agent's that ``local_path_window`` reads of the planning field."""
+    return -(-radius // stride) + 1
+
+
+def local_path_window(coarse, window_free, window_sources, agent_cell, stride: int, radius: int = LOCAL_RADIUS):
+    """``local_path_field`` from its windows: ``coarse`` float32[2c + 1, 2c + 1] planning cells
+    centred on the agent's planning cell (c = ``coarse_window_radius``, +inf off the map),
+    ``window_free`` and ``window_sources`` bool[2r + 1, 2r + 1] map cells centred on ``agent_cell``."""
+    coarse_radius = coarse_window_radius(stride, radius)
     # The fine window starts ``offset`` cells into the refined coarse window (which starts on a planning cell).
     offset = agent_cell % stride + coarse_radius * stride - radius
     size = 2 * radius + 1
     refined = lax.dynamic_slice(refine(coarse, stride), (offset[0], offset[1]), (size, size))
-    window_free = geodesic.centred_window(free, agent_cell, radius, False)
-    window_sources = geodesic.centred_window(sources, agent_cell, radius, False)
     border = jnp.ones((size, size), bool).at[1:-1, 1:-1].set(False)
     start = jnp.where(window_sources, 0.0, jnp.where(border, refined, jnp.inf))
     return geodesic.relax_window(start, window_free, 2 * radius)

@@ -9,12 +9,15 @@ camera's exploration reward (paper Sec. 3.3, Eq. 1); the navigation reward stays
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxcam import heuristic, kinematics, spaces
-from jaxcam.agents.planners import MAPPER_OF, NAVIGATION_POLICIES, NOT_CALLED, PlannerState, initial_planner_state, plan
+from jaxcam import heuristic, kinematics, mapping, spaces
+from jaxcam.agents import incremental
+from jaxcam.agents.planners import MAPPER_OF, NAVIGATION_POLICIES, NOT_CALLED, initial_planner_state, plan
 from jaxcam.config import AgentConfig, heading_radians
 from jaxcam.env import EnvParams, EnvState, MultiON
 
@@ -22,7 +25,7 @@ from jaxcam.env import EnvParams, EnvState, MultiON
 @struct.dataclass
 class PlannerEnvState:
     env: EnvState
-    planner: PlannerState
+    planner: Any  # planners.PlannerState (exact planner, oracle) or incremental.IncrementalPlannerState
     upcoming_navigation_action: jax.Array  # int32: FORWARD, TURN_LEFT or TURN_RIGHT (FORWARD when calling FOUND)
     upcoming_found: jax.Array  # bool: the next step calls FOUND (found_rule "agent"; the body stays)
     upcoming_found_trigger: jax.Array  # int32: why (planners.FOUND_TRIGGERS; NOT_CALLED when it does not)
@@ -65,7 +68,7 @@ class PlannerCameraEnv:
 
     def reset_to_episode(self, key: jax.Array, params: EnvParams, episode_index):
         _, env_state = self.env.reset_to_episode(key, params, episode_index)
-        planner_state = initial_planner_state(env_state.global_map.shape, self.agent_config.planning_stride)
+        planner_state = self.initial_planner_state(env_state.global_map.shape)
         planner_state, upcoming, trigger = self._plan(planner_state, env_state, params,
                                                       episode_start=jnp.bool_(True), collided=jnp.bool_(False))
         core = self.env.config.core
@@ -103,17 +106,33 @@ class PlannerCameraEnv:
         observation["heuristic_relative_angle"] = relative_angle.astype(jnp.float32)
         return observation
 
+    @property
+    def incremental(self) -> bool:
+        """Whether the planner is the incremental one (``AgentConfig.planner``; the oracle has no masks)."""
+        return self.navigation != "oracle" and self.agent_config.planner == "incremental"
+
+    def initial_planner_state(self, shape):
+        """The planner's state before an episode's first step, for a map of ``shape``."""
+        if self.incremental:
+            return incremental.initial_state(shape, self.agent_config.planning_stride)
+        return initial_planner_state(shape, self.agent_config.planning_stride)
+
     def _plan(self, planner_state, env_state: EnvState, params: EnvParams, episode_start, collided):
         """(planner state, upcoming movement action, found trigger int32): a FOUND call only under
         the agent rule (``EpisodeConfig.found_rule``), and then the movement action is FORWARD (the
         body stays; for the camera and the heuristic, no body turn is coming)."""
         goal_seen = env_state.goals_seen[env_state.goal_index]
-        planner_state, action, trigger = plan(
-            self.navigation, planner_state, env_state.global_map, env_state.pose, env_state.episode_index,
-            env_state.goal_index, goal_seen, episode_start, collided, params.episodes,
-            params.scenes.occupancy[params.episodes.scene_index[env_state.episode_index]], self.env.config.core,
-            self.agent_config, scene_extent=self.env.scene_extent(env_state, params),
-        )
+        core = self.env.config.core
+        arguments = (self.navigation, planner_state, env_state.global_map, env_state.pose, env_state.episode_index,
+                     env_state.goal_index, goal_seen, episode_start, collided, params.episodes,
+                     params.scenes.occupancy[params.episodes.scene_index[env_state.episode_index]], core,
+                     self.agent_config)
+        extent = self.env.scene_extent(env_state, params)
+        if self.incremental:
+            planner_state, action, trigger = incremental.plan(*arguments, extent, self.env.box_origins(env_state),
+                                                              mapping.box_shape(core))
+        else:
+            planner_state, action, trigger = plan(*arguments, scene_extent=extent)
         if self.env.config.episode.found_rule == "oracle":
             return planner_state, action, jnp.int32(NOT_CALLED)
         return planner_state, jnp.where(trigger != NOT_CALLED, kinematics.FORWARD, action), trigger
