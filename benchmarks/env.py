@@ -32,7 +32,7 @@ import numpy as np
 from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
 from jaxcam import buckets
 from jaxcam.agents import PlannerCameraEnv
-from jaxcam.config import AgentConfig
+from jaxcam.config import PLANNERS, AgentConfig
 from jaxcam.evaluate import rule_camera
 from jaxcam.registry import make
 
@@ -42,12 +42,17 @@ COLUMNS = ["benchmark", "variant", "num_envs", "grid", "num_buckets", "cells_per
 H100_BANDWIDTH = 3.35e12  # bytes/s of an H100 SXM's HBM3 (NVIDIA's data sheet)
 
 
-def build(family: str, split: str, num_scenes: int | None, num_episodes: int, planning_strides):
-    """({planning stride: the occant planner env}, params) on one bank."""
+def build(family: str, split: str, num_scenes: int | None, num_episodes: int, planning_strides, planners=("exact",)):
+    """({(planner, planning stride): the occant planner env}, params) on one bank."""
     env, params = make(family=family, split=split, num_scenes=num_scenes, num_episodes=num_episodes,
                        mapper="anticipated", reward="camera")
-    return {stride: PlannerCameraEnv(env, "occant", AgentConfig(planning_stride=stride))
-            for stride in planning_strides}, params
+    return {(planner, stride): PlannerCameraEnv(env, "occant", AgentConfig(planner=planner, planning_stride=stride))
+            for planner in planners for stride in planning_strides}, params
+
+
+def agent_label(agent_config: AgentConfig) -> str:
+    """How the rows name a planner (``AgentConfig.planner``) and its planning stride."""
+    return f"{agent_config.planner} planner, planning stride {agent_config.planning_stride}"
 
 
 def bucketed(wrapped, params, num_buckets: int, num_envs: int):
@@ -94,8 +99,7 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     bytes_per_env = None if step_bytes is None else step_bytes / num_envs
     cells = sum(count * p.scenes.shape[0] * p.scenes.shape[1] for count, p in zip(env.num_envs, bucket_params,
                                                                                   strict=True)) / num_envs
-    stride = wrapped.agent_config.planning_stride
-    variant = "occant+heuristic" + (f", planning stride {stride}" if stride > 1 else "")
+    variant = f"occant+heuristic, {agent_label(wrapped.agent_config)}"
     writer.add(benchmark="env_step", variant=variant, num_envs=num_envs, grid=grid, num_buckets=num_buckets,
                cells_per_env=cells, steps_per_second=rate, us_per_env_step=1e6 / rate,
                compile_seconds=compile_seconds, device_memory_mb=None if memory is None else memory / 2**20,
@@ -110,7 +114,8 @@ def bench_numpy(writer, params, num_envs: int, steps: int, grid: str):
     episodes = {name: np.asarray(getattr(params.episodes, name)) for name in
                 ("scene_index", "start_position", "start_heading", "goal_cells", "goal_colors", "leg_distances",
                  "goal_fields")}
-    rate = numpy_baseline.time_numpy_step(np.asarray(params.scenes.occupancy), episodes, num_envs, steps, seed=0)
+    rate = numpy_baseline.time_numpy_step(np.asarray(params.scenes.occupancy), episodes, num_envs, steps, seed=0,
+                                          extents=np.asarray(params.scenes.extent))
     writer.add(benchmark="env_step", variant="numpy baseline (same step)", num_envs=num_envs, grid=grid,
                steps_per_second=rate, us_per_env_step=1e6 / rate, compile_seconds=0.0, device_memory_mb=None,
                speedup_vs_numpy=1.0)
@@ -128,8 +133,11 @@ def main(argv=None):
     parser.add_argument("--num-buckets", type=int, nargs="+", default=[1],
                         help="scene buckets to time, each in the same run (1: the padded bank; e.g. 1 3)")
     parser.add_argument("--steps", type=int, default=32)
-    parser.add_argument("--planning-strides", type=int, nargs="+", default=[1], choices=[1, 2],
-                        help="AgentConfig.planning_stride values to time (default 1: plan on the map's cells)")
+    parser.add_argument("--planning-strides", type=int, nargs="+", default=[AgentConfig.planning_stride],
+                        choices=[1, 2], help="AgentConfig.planning_stride values to time (default: AgentConfig's)")
+    parser.add_argument("--planners", nargs="+", default=list(PLANNERS), choices=PLANNERS,
+                        help="AgentConfig.planner values to time, each at every stride (default: both; exact is the "
+                             "reference that recomputes every mask over the grid)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the NumPy baseline")
     parser.add_argument("--baseline-envs", type=int, default=16, help="envs for the NumPy baseline (default 16)")
     parser.add_argument("--baseline-steps", type=int, default=10)
@@ -139,7 +147,7 @@ def main(argv=None):
     writer = ResultWriter("env", COLUMNS)
     writer.header()
     agents, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes,
-                           arguments.planning_strides)
+                           arguments.planning_strides, arguments.planners)
     grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
     with keeping_rows(writer):
         numpy_rate = None

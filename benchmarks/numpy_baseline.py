@@ -22,12 +22,17 @@ One step, in the order ``jaxcam.agents.PlannerCameraEnv.step`` runs it:
 6. the frontier planner (``agents/planners.py``): collision map, visited cells, and every
    ``replan_interval`` steps (or when the target switches to the goal) a multi-source
    Dijkstra on the built map from the frontier cells (or the goal once seen); the path
-   follower of ``geodesic.navigation_action`` picks the next navigation action;
+   follower of ``geodesic.navigation_action`` picks the next navigation action. As in jaxcam
+   (``plan(scene_extent=)``, ``heuristic_direction(extent=)``), cells past the scene's true extent
+   count as occupied, and each scene is kept on its own grid (its extent plus the buckets' margin,
+   ``jaxcam.buckets.BUCKET_MARGIN``, which holds what the mapper writes past the extent), as one
+   writes it without a padded bank;
 7. the heuristic module (``heuristic.py``): K = 8 points at 2.4 m, geodesic distances by a
    Dijkstra with ``limit`` on the window of the built map around the agent, explorable if
    unexplored and nearer than 2.88 m, theta* the explorable point nearest the camera.
 
-Numbers come from ``jaxcam.config`` (the one source of truth); nothing else of jaxcam is used.
+Numbers come from ``jaxcam.config`` (the one source of truth) and ``jaxcam.buckets.BUCKET_MARGIN``;
+nothing else of jaxcam is used.
 Semantic differences from the JAX step are listed in ``SEMANTIC_DIFFERENCES``.
 """
 
@@ -41,6 +46,7 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from jaxcam.buckets import BUCKET_MARGIN
 from jaxcam.config import AgentConfig, CoreConfig, EpisodeConfig, MapConfig
 
 FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2
@@ -473,7 +479,8 @@ class NumpyMultiON:
     """
 
     def __init__(self, occupancy_bank, episodes: dict, seed: int = 0, config: CoreConfig | None = None,
-                 agent_config: AgentConfig | None = None, episode_config: EpisodeConfig | None = None):
+                 agent_config: AgentConfig | None = None, episode_config: EpisodeConfig | None = None,
+                 extents=None):
         self.config = default_config() if config is None else config
         self.agent_config = AgentConfig() if agent_config is None else agent_config
         self.episode_config = EpisodeConfig() if episode_config is None else episode_config
@@ -486,6 +493,9 @@ class NumpyMultiON:
         if missing:
             raise ValueError(f"episodes lacks {sorted(missing)}; pass the EpisodeBank arrays as NumPy")
         self.occupancy_bank = occupancy_bank
+        # Each scene's true (rows, cols) in the padded bank (``SceneBank.extent``; default the bank's).
+        self.extents = (np.tile(np.asarray(occupancy_bank.shape[1:]), (occupancy_bank.shape[0], 1))
+                        if extents is None else np.asarray(extents, np.int64))
         self.episodes = {name: np.asarray(value) for name, value in episodes.items()}
         if self.episodes["goal_fields"].shape[-2:] != occupancy_bank.shape[1:]:
             raise ValueError("goal_fields must be [E, N, H, W] on the scene grid "
@@ -532,11 +542,18 @@ class NumpyMultiON:
     def _blank(self, episode: int) -> None:
         self.episode = episode
         scene = int(self.episodes["scene_index"][episode])
-        self.occupancy = self.occupancy_bank[scene]
+        # The scene on its own grid: its extent and the margin the mapper can write past it.
+        self.extent = tuple(int(value) for value in self.extents[scene])
+        bank_rows, bank_cols = self.occupancy_bank.shape[1:]
+        rows, cols = min(bank_rows, self.extent[0] + BUCKET_MARGIN), min(bank_cols, self.extent[1] + BUCKET_MARGIN)
+        self.occupancy = self.occupancy_bank[scene, :rows, :cols]
         if scene not in self.padded_scenes:
-            self.padded_scenes[scene] = pad_occupancy(self.occupancy)
-        self.padded = self.padded_scenes[scene]
-        self.goal_fields = self.episodes["goal_fields"][episode]
+            past = np.zeros((rows, cols), bool)
+            past[self.extent[0]:, :] = True
+            past[:, self.extent[1]:] = True
+            self.padded_scenes[scene] = (pad_occupancy(self.occupancy), past)
+        self.padded, self.past_extent = self.padded_scenes[scene]
+        self.goal_fields = self.episodes["goal_fields"][episode][:, :rows, :cols]
         cells = np.asarray(self.episodes["goal_cells"][episode], np.int64)
         self.goal_cells = cells
         self.goal_positions = (cells[:, ::-1] + 0.5) * self.cell_size
@@ -655,7 +672,7 @@ class NumpyMultiON:
             self.bumped[rows, cols] |= touched & self.occupancy[rows, cols]
         rows, cols, dy, dx = self._local_slices(self.position, agent.visited_radius / self.cell_size + 1)
         self.visited[rows, cols] |= dx**2 + dy**2 <= (agent.visited_radius / self.cell_size) ** 2
-        known = np.where(self.bumped, np.uint8(OCCUPIED), self.global_map)
+        known = np.where(self.bumped | self.past_extent, np.uint8(OCCUPIED), self.global_map)
         known_obstacles = known == OCCUPIED
         goal_seen = bool(self.goals_seen[self.goal_index])
         target_goal = self.goal_index if goal_seen else -1
@@ -710,8 +727,9 @@ class NumpyMultiON:
         block = np.full((2 * reach + 1, 2 * reach + 1), OCCUPIED, np.uint8)
         r0, r1 = max(0, agent_row - reach), min(height, agent_row + reach + 1)
         c0, c1 = max(0, agent_col - reach), min(width, agent_col + reach + 1)
+        # Past the scene's extent is off the grid (occupied).
         block[r0 - agent_row + reach:r1 - agent_row + reach, c0 - agent_col + reach:c1 - agent_col + reach] = (
-            self.global_map[r0:r1, c0:c1])
+            np.where(self.past_extent[r0:r1, c0:c1], np.uint8(OCCUPIED), self.global_map[r0:r1, c0:c1]))
         points = heuristic_config.num_points
         camera_angle = self.camera_heading * self.step_angle
         point_angles = camera_angle + 2 * math.pi * np.arange(points) / points
@@ -729,8 +747,8 @@ class NumpyMultiON:
         patch = heuristic_config.target_free_cells
         window_rows = np.arange(free.shape[0])[:, None]
         window_cols = np.arange(free.shape[1])[None, :]
-        in_grid = ((window_rows + agent_row - radius >= 0) & (window_rows + agent_row - radius < height)
-                   & (window_cols + agent_col - radius >= 0) & (window_cols + agent_col - radius < width))
+        in_grid = ((window_rows + agent_row - radius >= 0) & (window_rows + agent_row - radius < self.extent[0])
+                   & (window_cols + agent_col - radius >= 0) & (window_cols + agent_col - radius < self.extent[1]))
         for row, col in zip(local_rows, local_cols, strict=True) if patch else ():
             free |= (np.abs(window_rows - row) <= patch) & (np.abs(window_cols - col) <= patch) & in_grid
         free[radius, radius] = True  # the agent stands there
@@ -740,7 +758,7 @@ class NumpyMultiON:
         in_window = (local_rows >= 0) & (local_rows < free.shape[0]) & (local_cols >= 0) & (local_cols < free.shape[1])
         distances = np.full(points, np.inf)
         distances[in_window] = window[local_rows[in_window], local_cols[in_window]]
-        inside = (point_rows >= 0) & (point_rows < height) & (point_cols >= 0) & (point_cols < width)
+        inside = (point_rows >= 0) & (point_rows < self.extent[0]) & (point_cols >= 0) & (point_cols < self.extent[1])
         unexplored = np.zeros(points, bool)
         unexplored[inside] = self.global_map[point_rows[inside], point_cols[inside]] == UNEXPLORED
         explorable = unexplored & (distances < heuristic_config.gamma)
@@ -762,23 +780,25 @@ class NumpyMultiON:
 # ----------------------------------------------------------------------------- timing
 
 
-def make_envs(occupancy_bank, episodes: dict, num_envs: int, seed: int) -> list[NumpyMultiON]:
+def make_envs(occupancy_bank, episodes: dict, num_envs: int, seed: int, extents=None) -> list[NumpyMultiON]:
     """``num_envs`` environments, each reset to a random episode of the bank."""
     rng = np.random.default_rng(seed)
     envs = []
     for index in range(num_envs):
-        env = NumpyMultiON(occupancy_bank, episodes, seed=seed * 100_003 + index)
+        env = NumpyMultiON(occupancy_bank, episodes, seed=seed * 100_003 + index, extents=extents)
         env.reset(int(rng.integers(env.num_episodes)))
         envs.append(env)
     return envs
 
 
-def time_numpy_step(occupancy_bank, episode_bank_numpy_dict: dict, num_envs: int, num_steps: int, seed: int) -> float:
+def time_numpy_step(occupancy_bank, episode_bank_numpy_dict: dict, num_envs: int, num_steps: int, seed: int,
+                    extents=None) -> float:
     """Env-steps per second of the NumPy step over ``num_envs`` envs x ``num_steps`` steps
-    (each step loops over the envs), excluding construction and the first reset."""
+    (each step loops over the envs), excluding construction and the first reset. ``extents``: the
+    scenes' true (rows, cols) (``SceneBank.extent``; default the bank's shape)."""
     if num_envs < 1 or num_steps < 1:
         raise ValueError(f"num_envs and num_steps must be >= 1, got {num_envs} and {num_steps}")
-    envs = make_envs(occupancy_bank, episode_bank_numpy_dict, num_envs, seed)
+    envs = make_envs(occupancy_bank, episode_bank_numpy_dict, num_envs, seed, extents)
     start = time.perf_counter()
     for _ in range(num_steps):
         for env in envs:
