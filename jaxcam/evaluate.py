@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import buckets, checkpoint, distributed
+from jaxcam import buckets, checkpoint, compilation_cache, distributed
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
     CAMERA_POLICIES,
@@ -41,7 +41,15 @@ from jaxcam.agents import (
 )
 from jaxcam.agents.end_to_end import EndToEndConfig, EndToEndEnv, env_config
 from jaxcam.agents.planners import FOUND_TRIGGERS
-from jaxcam.config import EMBODIMENTS, FOUND_RULES, PLANNER_FOUND_RULE, AgentConfig, WorldConfig, require_seeds
+from jaxcam.config import (
+    EMBODIMENTS,
+    FOUND_RULES,
+    PLANNER_FOUND_RULE,
+    PLANNERS,
+    AgentConfig,
+    WorldConfig,
+    require_seeds,
+)
 from jaxcam.registry import FAMILIES, make
 
 METRICS = ("success", "progress", "spl", "ppl", "motor_use")
@@ -421,9 +429,15 @@ def parse_arguments(argv=None):
                              "with a panning camera; needs pip install jaxcam[mjx]; reports the camera motor's energy)")
     for option, help_text in NOISE_OPTIONS:
         parser.add_argument(option, type=float, default=0.0, help=help_text + " (default 0: off)")
-    parser.add_argument("--planning-stride", type=int, default=1, choices=[1, 2],
+    parser.add_argument("--planning-stride", type=int, default=AgentConfig.planning_stride, choices=[1, 2],
                         help="map cells per planning cell of the fbe / occant wavefront (2: a 2x coarser planning "
-                             "grid, 4x fewer cells; default 1: plan on the map's cells)")
+                             "grid, 4x fewer cells; 1: plan on the map's cells; default "
+                             f"{AgentConfig.planning_stride})")
+    parser.add_argument("--planner", default=AgentConfig.planner, choices=PLANNERS,
+                        help="the fbe / occant planner's masks: incremental (derived where the map changed) or exact "
+                             f"(the reference: recomputed over the grid every step; same paths) (default "
+                             f"{AgentConfig.planner})")
+    compilation_cache.add_argument(parser)
     parser.add_argument("--num-buckets", type=int, default=1,
                         help="sweep the scenes in this many buckets of similar size, each on a grid its size "
                              "(same episodes and results, less padding; default 1: one padded bank)")
@@ -486,6 +500,7 @@ def episode_set_of_arguments(arguments):
 def main(argv=None) -> int:
     arguments = parse_arguments(argv)
     command = "python -m jaxcam.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
+    compilation_cache.enable_from_arguments(arguments)
     try:
         validate_arguments(arguments)
         noise = noise_of_arguments(arguments)
@@ -514,7 +529,8 @@ def main(argv=None) -> int:
                 name = f"{agent.name} ({Path(arguments.checkpoint).name})"
             summary = evaluate_agent(agent, arguments.family, arguments.split, episode_set, tuple(arguments.seeds),
                                      arguments.steps, arguments.batch_size,
-                                     agent_config=AgentConfig(planning_stride=arguments.planning_stride),
+                                     agent_config=AgentConfig(planning_stride=arguments.planning_stride,
+                                                              planner=arguments.planner),
                                      progress=not arguments.no_progress,
                                      camera=camera if agent.learned else None, name=name if agent.learned else None,
                                      mesh=mesh, found_rule=arguments.found_rule, embodiment=arguments.embodiment,

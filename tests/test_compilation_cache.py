@@ -1,0 +1,28 @@
+"""The CLIs' persistent compilation cache (jaxcam.compilation_cache)."""
+
+import argparse
+
+import jax
+
+from jaxcam import compilation_cache, evaluate
+
+
+def test_the_cache_is_on_by_default_in_its_directory_and_the_flag_turns_it_off(tmp_path, monkeypatch):
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        monkeypatch.setenv(compilation_cache.ENVIRONMENT_VARIABLE, str(tmp_path / "cache"))
+        parser = argparse.ArgumentParser()
+        compilation_cache.add_argument(parser)
+        assert compilation_cache.enable_from_arguments(parser.parse_args([])) == tmp_path / "cache"
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "cache")
+        assert compilation_cache.enable_from_arguments(parser.parse_args(["--no-compilation-cache"])) is None
+        chosen = compilation_cache.enable_from_arguments(parser.parse_args(["--compilation-cache",
+                                                                            str(tmp_path / "other")]))
+        assert chosen == tmp_path / "other" and chosen.is_dir()
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
+
+
+def test_evaluate_takes_the_cache_and_planner_options():
+    arguments = evaluate.parse_arguments(["--no-compilation-cache", "--planner", "exact", "--planning-stride", "1"])
+    assert arguments.no_compilation_cache and arguments.planner == "exact" and arguments.planning_stride == 1
