@@ -19,7 +19,14 @@ episodes and each bucket steps on its own grid. ``cells_per_env`` is the mean gr
 steps on; ``bytes_per_env_step`` is XLA's cost analysis of one compiled step (bytes accessed
 divided by the envs), and ``bandwidth_bound_steps_per_second`` what a card moving
 ``--bandwidth`` bytes/s (default an H100's 3.35 TB/s) makes of it: the memory-bound ceiling
-beside the measured rate.
+beside the measured rate. XLA's analysis counts a loop's body once and an in-place scatter
+whole (``benchmarks/traffic.py``); ``traffic_per_env_step`` reads the compiled step (its state
+updated in place, as in the rollout's scan) kernel by kernel instead, loops times their trip
+counts, and ``traffic_bound_steps_per_second`` is the ceiling that makes.
+
+``--planners exact:1 incremental:2`` (the default) times today's exact planner on the map's cells
+beside the incremental one on the 2x coarser planning grid (``AgentConfig.planner``,
+``planning_stride``).
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import jax
 import numpy as np
 
 from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
+from benchmarks.traffic import compiled_traffic
 from jaxcam import buckets
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.config import PLANNERS, AgentConfig
@@ -38,16 +46,23 @@ from jaxcam.registry import make
 
 COLUMNS = ["benchmark", "variant", "num_envs", "grid", "num_buckets", "cells_per_env", "steps_per_second",
            "us_per_env_step", "compile_seconds", "device_memory_mb", "speedup_vs_numpy", "bytes_per_env_step",
-           "bandwidth_bound_steps_per_second"]
+           "bandwidth_bound_steps_per_second", "traffic_per_env_step", "traffic_bound_steps_per_second"]
 H100_BANDWIDTH = 3.35e12  # bytes/s of an H100 SXM's HBM3 (NVIDIA's data sheet)
 
 
-def build(family: str, split: str, num_scenes: int | None, num_episodes: int, planning_strides, planners=("exact",)):
-    """({(planner, planning stride): the occant planner env}, params) on one bank."""
+def build(family: str, split: str, num_scenes: int | None, num_episodes: int, planners=("incremental:2",)):
+    """({"PLANNER:STRIDE": the occant planner env}, params) on one bank (``parse_planner``)."""
     env, params = make(family=family, split=split, num_scenes=num_scenes, num_episodes=num_episodes,
                        mapper="anticipated", reward="camera")
-    return {(planner, stride): PlannerCameraEnv(env, "occant", AgentConfig(planner=planner, planning_stride=stride))
-            for planner in planners for stride in planning_strides}, params
+    return {text: PlannerCameraEnv(env, "occant", parse_planner(text)) for text in planners}, params
+
+
+def parse_planner(text: str) -> AgentConfig:
+    """``"exact:1"`` -> AgentConfig(planner="exact", planning_stride=1); the stride defaults to AgentConfig's."""
+    planner, _, stride = text.partition(":")
+    if planner not in PLANNERS or stride not in ("", "1", "2"):
+        raise ValueError(f"a planner is PLANNER:STRIDE with PLANNER in {PLANNERS} and STRIDE 1 or 2, got {text!r}")
+    return AgentConfig(planner=planner, planning_stride=int(stride or AgentConfig.planning_stride))
 
 
 def agent_label(agent_config: AgentConfig) -> str:
@@ -97,6 +112,9 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     memory = device_memory_bytes()
     step_bytes = bytes_accessed(jax.jit(step), (bucket_params, carry, jax.random.PRNGKey(1)))
     bytes_per_env = None if step_bytes is None else step_bytes / num_envs
+    # The step as the rollout's scan runs it (its state updated in place): benchmarks.traffic.
+    traffic = compiled_traffic(jax.jit(step, donate_argnums=(1,)), (bucket_params, carry, jax.random.PRNGKey(1)))
+    traffic_per_env = traffic.total / num_envs
     cells = sum(count * p.scenes.shape[0] * p.scenes.shape[1] for count, p in zip(env.num_envs, bucket_params,
                                                                                   strict=True)) / num_envs
     variant = f"occant+heuristic, {agent_label(wrapped.agent_config)}"
@@ -104,7 +122,8 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
                cells_per_env=cells, steps_per_second=rate, us_per_env_step=1e6 / rate,
                compile_seconds=compile_seconds, device_memory_mb=None if memory is None else memory / 2**20,
                speedup_vs_numpy=None if numpy_rate is None else rate / numpy_rate, bytes_per_env_step=bytes_per_env,
-               bandwidth_bound_steps_per_second=None if bytes_per_env is None else bandwidth / bytes_per_env)
+               bandwidth_bound_steps_per_second=None if bytes_per_env is None else bandwidth / bytes_per_env,
+               traffic_per_env_step=traffic_per_env, traffic_bound_steps_per_second=bandwidth / traffic_per_env)
     return rate
 
 
@@ -133,11 +152,9 @@ def main(argv=None):
     parser.add_argument("--num-buckets", type=int, nargs="+", default=[1],
                         help="scene buckets to time, each in the same run (1: the padded bank; e.g. 1 3)")
     parser.add_argument("--steps", type=int, default=32)
-    parser.add_argument("--planning-strides", type=int, nargs="+", default=[AgentConfig.planning_stride],
-                        choices=[1, 2], help="AgentConfig.planning_stride values to time (default: AgentConfig's)")
-    parser.add_argument("--planners", nargs="+", default=list(PLANNERS), choices=PLANNERS,
-                        help="AgentConfig.planner values to time, each at every stride (default: both; exact is the "
-                             "reference that recomputes every mask over the grid)")
+    parser.add_argument("--planners", nargs="+", default=["exact:1", "incremental:2"], metavar="PLANNER:STRIDE",
+                        help="planners to time, as AgentConfig.planner:planning_stride (default exact:1, today's "
+                             "reference that recomputes every mask over the grid, and incremental:2)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the NumPy baseline")
     parser.add_argument("--baseline-envs", type=int, default=16, help="envs for the NumPy baseline (default 16)")
     parser.add_argument("--baseline-steps", type=int, default=10)
@@ -147,7 +164,7 @@ def main(argv=None):
     writer = ResultWriter("env", COLUMNS)
     writer.header()
     agents, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes,
-                           arguments.planning_strides, arguments.planners)
+                           arguments.planners)
     grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
     with keeping_rows(writer):
         numpy_rate = None

@@ -24,10 +24,11 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from benchmarks.env import parse_planner
 from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
 from jaxcam import geodesic
 from jaxcam.agents import PlannerCameraEnv
-from jaxcam.agents.planners import MAPPER_OF, plan
+from jaxcam.agents.planners import MAPPER_OF
 from jaxcam.config import AgentConfig
 from jaxcam.registry import make
 
@@ -52,19 +53,15 @@ def bench(writer, navigation: str, env, params, num_envs: int, agent_config: Age
     _, state = jax.jit(jax.vmap(wrapped.reset, in_axes=(0, None)))(keys, params)
 
     def one_env(planner_state, env_state):
-        occupancy = params.scenes.occupancy[params.episodes.scene_index[env_state.episode_index]]
-        return plan(navigation, planner_state, env_state.global_map, env_state.pose, env_state.episode_index,
-                    env_state.goal_index, jnp.bool_(False), jnp.bool_(False), jnp.bool_(False), params.episodes,
-                    occupancy, env.config.core, agent_config)
+        return wrapped._plan(planner_state, env_state, params, jnp.bool_(False), jnp.bool_(False))
 
     step = jax.jit(jax.vmap(one_env))
     compile_seconds, seconds = time_compiled(step, (state.planner, state.env))
     bytes_per_call = bytes_accessed(step, (state.planner, state.env))
     rate = num_envs / seconds
     memory = device_memory_bytes()
-    variant = f"{navigation} {geodesic.sweep_layout().label()}"
-    if agent_config.planning_stride > 1:
-        variant += f", planning stride {agent_config.planning_stride}"
+    variant = (f"{navigation} {geodesic.sweep_layout().label()}, {agent_config.planner} planner, planning stride "
+               f"{agent_config.planning_stride}")
     writer.add(benchmark="plan_step", variant=variant, num_envs=num_envs, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, ms_per_call=1e3 * seconds, compile_seconds=compile_seconds,
                bytes_per_env_step=None if bytes_per_call is None else bytes_per_call / num_envs,
@@ -81,8 +78,9 @@ def main(argv=None):
     parser.add_argument("--num-episodes", type=int, default=16, help="episodes in the bank (the cost ignores it)")
     parser.add_argument("--layouts", nargs="+", default=["backend"], choices=["backend", *LAYOUT_VARIANTS, "all"],
                         help="sweep layouts to time (default: the backend's; all: the four LAYOUT_VARIANTS)")
-    parser.add_argument("--planning-strides", type=int, nargs="+", default=[1], choices=[1, 2],
-                        help="AgentConfig.planning_stride values to time (default 1: plan on the map's cells)")
+    parser.add_argument("--planners", nargs="+", default=["exact:1"], metavar="PLANNER:STRIDE",
+                        help="AgentConfig.planner:planning_stride values to time (default exact:1: the exact planner "
+                             "on the map's cells, whose sweep the layouts change)")
     parser.add_argument("--rows-per-iteration", type=int, nargs="+", default=None,
                         help="lines per sweep loop iteration to time with each layout (default: the backend's)")
     arguments = parser.parse_args(argv)
@@ -99,10 +97,9 @@ def main(argv=None):
                 for rows in rows_choices:
                     layout = dataclasses.replace(geodesic.sweep_layout(), rows_per_iteration=rows,
                                                  **LAYOUT_VARIANTS.get(name, {}))
-                    for stride in arguments.planning_strides:
+                    for text in arguments.planners:
                         with geodesic.layout_override(layout):
-                            bench(writer, arguments.navigation, env, params, num_envs,
-                                  AgentConfig(planning_stride=stride), grid)
+                            bench(writer, arguments.navigation, env, params, num_envs, parse_planner(text), grid)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from benchmarks import env as env_benchmark
 from benchmarks.harness import ResultWriter, device_memory_bytes, keeping_rows, time_compiled, time_training_chunks
 from jaxcam import geodesic
 from jaxcam.ppo import PPOConfig, make_trainer, seed_slice
@@ -35,7 +36,7 @@ from jaxcam.training import INFO_KEYS, TrainConfig, build, chunk_runner, initial
 
 COLUMNS = ["benchmark", "variant", "num_envs", "devices", "grid", "steps_per_second", "us_per_env_step",
            "compile_seconds", "rollout_share", "scaling_efficiency", "num_seeds", "seed_cost", "num_buckets",
-           "bucket_speedup", "device_memory_mb"]
+           "bucket_speedup", "planner_speedup", "device_memory_mb"]
 
 
 def with_epochs(setup, unroll_epochs: bool | None):
@@ -51,7 +52,8 @@ def with_epochs(setup, unroll_epochs: bool | None):
 
 
 def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, single_device_rate=None,
-          unroll_epochs: bool | None = None, one_seed_update_seconds=None, padded_rate=None) -> tuple[float, float]:
+          unroll_epochs: bool | None = None, one_seed_update_seconds=None, padded_rate=None,
+          reference_rate=None) -> tuple[float, float]:
     """Measure one config; (frames/s, seconds per update)."""
     setup = with_epochs(build(config), unroll_epochs)
     trainer = setup.trainer
@@ -69,8 +71,9 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
     shapes = " + ".join("x".join(str(n) for n in bank.scenes.shape) for bank in banks)
     grid = f"{shapes} {config.family}/{config.split}"
     epochs = "unrolled" if trainer.unroll_epochs else "scanned"
-    variant = (f"{config.agent} ({geodesic.sweep_layout().label()}), {config.ppo.num_steps}-step rollouts, "
-               f"epochs {epochs}")
+    agents = config.agents
+    variant = (f"{config.agent} ({agents.planner} planner, planning stride {agents.planning_stride}, "
+               f"{geodesic.sweep_layout().label()}), {config.ppo.num_steps}-step rollouts, epochs {epochs}")
     writer.add(benchmark="train_update", variant=variant,
                num_envs=config.ppo.num_envs, devices=devices, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, compile_seconds=compile_seconds,
@@ -79,8 +82,26 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
                num_seeds=config.num_seeds,
                seed_cost=None if one_seed_update_seconds is None else seconds / one_seed_update_seconds,
                num_buckets=config.num_buckets, bucket_speedup=None if padded_rate is None else rate / padded_rate,
+               planner_speedup=None if reference_rate is None else rate / reference_rate,
                device_memory_mb=None if memory is None else memory / 2**20)
     return rate, seconds
+
+
+def parse_planner(text: str) -> tuple[str, int]:
+    """``"exact:1"`` -> ("exact", 1): an AgentConfig.planner and planning_stride."""
+    agent_config = env_benchmark.parse_planner(text)
+    return agent_config.planner, agent_config.planning_stride
+
+
+def training_config(arguments, num_envs: int, devices: int, **changes) -> TrainConfig:
+    """The TrainConfig of one measured row (``changes``: more flat TrainConfig fields)."""
+    batch = num_envs * arguments.num_steps
+    return TrainConfig.flat(
+        agent=arguments.agent, family=arguments.family, split=arguments.split,
+        num_envs=num_envs, num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
+        total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
+        log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
+        num_minibatches=min(PPOConfig.num_minibatches, num_envs), devices=devices, **changes).validate()
 
 
 def main(argv=None):
@@ -100,6 +121,9 @@ def main(argv=None):
                         help="training seeds side by side (one device); 1 is measured first as the baseline")
     parser.add_argument("--num-buckets", type=int, nargs="+", default=[1],
                         help="scene buckets (jaxcam.buckets) to train on, one device; 1 (the padded bank) first")
+    parser.add_argument("--planners", nargs="+", default=None, metavar="PLANNER:STRIDE",
+                        help="planners to train with, each as AgentConfig.planner:planning_stride (e.g. exact:1 "
+                             "incremental:2); the first is the reference of planner_speedup (default: AgentConfig's)")
     parser.add_argument("--num-train-episodes", type=int, default=32,
                         help="episode bank size (the step cost does not depend on it; sampling does)")
     arguments = parser.parse_args(argv)
@@ -107,19 +131,24 @@ def main(argv=None):
     writer.header()
     unroll_choices = {"auto": [None], "yes": [True], "no": [False], "both": [True, False]}[arguments.unroll]
     combinations = [(n, u) for n in arguments.batches for u in unroll_choices]
+    planners = [parse_planner(text) for text in arguments.planners] if arguments.planners else [None]
     with keeping_rows(writer):
-        for per_device, unroll in combinations:
+        for num_envs, unroll in combinations:
+            if len(planners) > 1:  # the planners side by side on one device, the first the reference
+                for num_buckets in arguments.num_buckets:
+                    reference_rate = None
+                    for planner, stride in planners:
+                        config = training_config(arguments, num_envs, 1, planner=planner, planning_stride=stride,
+                                                 num_buckets=num_buckets)
+                        rate, _ = bench(writer, config, arguments.updates_per_chunk, arguments.repeats, None, unroll,
+                                        reference_rate=reference_rate)
+                        reference_rate = rate if reference_rate is None else reference_rate
+                continue
+            per_device = num_envs
             single_device_rate = None
             for devices in arguments.devices:
-                num_envs = per_device * devices
-                batch = num_envs * arguments.num_steps
-                config = TrainConfig.flat(
-                    agent=arguments.agent, family=arguments.family, split=arguments.split,
-                    num_envs=num_envs, num_steps=arguments.num_steps, num_train_episodes=arguments.num_train_episodes,
-                    total_frames=batch * arguments.updates_per_chunk * (arguments.repeats + 2),
-                    log_every=batch * arguments.updates_per_chunk, eval_every=0, final_eval=False, progress=False,
-                    num_minibatches=min(PPOConfig.num_minibatches, num_envs), devices=devices)
-                rate, update_seconds = bench(writer, config.validate(), arguments.updates_per_chunk, arguments.repeats,
+                config = training_config(arguments, per_device * devices, devices)
+                rate, update_seconds = bench(writer, config, arguments.updates_per_chunk, arguments.repeats,
                                              single_device_rate, unroll)
                 if devices == 1:
                     single_device_rate = rate

@@ -2,7 +2,8 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
-#     benchbuckettrain bucketcurve tables large headroom foundrule benchseeds benchmjx robustness train benche2e e2e tableb
+#     stepcost benchbuckettrain bucketcurve tables large headroom foundrule benchseeds benchmjx robustness train benche2e
+#     e2e tableb
 #     (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
 # goes; everything that comes back is packed into $OUT/gpu_results.tar.gz after each stage (at most 8 files
@@ -31,8 +32,8 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/pack/
 python -c "import jax; print('jax', jax.__version__, jax.devices())" | tee -a "$OUT/pack/gpu.txt"
 pack() {
   cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* \
-    benchmarks/results/mjx.* benchmarks/results/end_to_end.* \
-    benchmarks/results/profile.* "$OUT/pack/results/" 2>/dev/null
+    benchmarks/results/mjx.* benchmarks/results/end_to_end.* benchmarks/results/step_parts.* \
+    benchmarks/results/compile.* benchmarks/results/profile.* "$OUT/pack/results/" 2>/dev/null
   cp experiments/results/table3_* experiments/results/robustness_* experiments/results/tableB_* \
     "$OUT/pack/experiments/" 2>/dev/null
   # Every run file but the weights (a several-seed run keeps each seed's in runs/NAME/seed-<s>/).
@@ -123,14 +124,26 @@ run_stage() {
       # train bank (the bucketed rows first: a padded 16,384-env bank may not fit), planning on the map's cells
       # and on the 2x coarser planning grid (AgentConfig.planning_stride).
       stage "${BENCH_LIMIT:-330}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
-        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 3 1 --planning-strides 1 2 ;;
+        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 3 1 --planners exact:1 exact:2 incremental:2 ;;
+    stepcost)
+      # Issue 27: the incremental planner against today's exact one in the same calls: the full step on the houseexpo
+      # train bank (target >= 1 M env-steps/s at 4,096 envs; the GPU's own bytes per env-step beside the traffic
+      # read from its HLO), camera training (target >= 200 k frames/s), and the parts of one step.
+      stage "${BENCH_LIMIT:-400}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
+        --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 3 1 --planners incremental:2 exact:1
+      stage "${BENCH_LIMIT:-400}" python -m benchmarks.train --batches 1024 4096 --num-train-episodes 64 \
+        --num-buckets 3 1 --planners exact:1 incremental:2
+      stage "${BENCH_LIMIT:-300}" python -m benchmarks.step_parts --num-envs 4096 --num-buckets 3 \
+        --planners exact:1 incremental:2
+      stage "${BENCH_LIMIT:-200}" python -m benchmarks.compile --num-envs 1024 --num-buckets 3 \
+        --planners exact:1 incremental:2 ;;
     benchbuckettrain)
       # Training frames/s and compile time, bucketed against padded, and the profile of one update (top operations).
       stage "${BENCH_LIMIT:-300}" python -m benchmarks.train --batches 128 1024 4096 --num-train-episodes 64 \
         --num-buckets 1 3
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
         --top 25 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, benchbuckettrain, bucketcurve, tables, large, headroom, foundrule," \
+    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, stepcost, benchbuckettrain, bucketcurve, tables, large, headroom, foundrule," \
       "benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }
