@@ -28,8 +28,8 @@ import jax
 
 from benchmarks.harness import ResultWriter, keeping_rows
 from benchmarks.train import parse_planner
-from jaxcam.ppo import PPOConfig
-from jaxcam.train import TrainConfig, build, initial_runner_state
+from jaxcam.ppo import PPOConfig, seed_slice
+from jaxcam.training import TrainConfig, build, initial_runner_state
 
 COLUMNS = ["benchmark", "part", "variant", "num_envs", "num_steps", "num_buckets", "trace_seconds", "compile_seconds",
            "hlo_instructions"]
@@ -84,7 +84,7 @@ def main(argv=None):
                     total_frames=batch * 4, log_every=batch, eval_every=0, final_eval=False, progress=False,
                     num_buckets=num_buckets, planner=planner, planning_stride=stride).validate()
                 setup = build(config)
-                runner_state = initial_runner_state(setup, config)
+                runner_state = seed_slice(initial_runner_state(setup, config), 0)  # one seed: the program train runs
                 for name, (function, function_arguments) in parts(setup, runner_state).items():
                     if arguments.parts and not any(part in name for part in arguments.parts):
                         continue
