@@ -494,9 +494,11 @@ def test_saved_configs_of_either_layout_read_alike(tmp_path):
     # Made before these options: 500-step training episodes, the oracle's FOUND, constant clip, bootstrapping.
     assert (fields["training_step_budget"], fields["found_rule"]) == (500, "oracle")
     assert fields["clip_decay"] is False and fields["bootstrap_truncated"] is True
+    assert (fields["planner"], fields["planning_stride"]) == ("exact", 1)  # the planner of then
     assert "no_map_input" not in fields
     # The layout written now, and the old layout of the same config, read as the config's own fields.
-    config = _config(tmp_path / "run", use_map=False, learning_rate=1e-4)
+    # (the old layout stored no AgentConfig: its runs planned with the exact planner at stride 1)
+    config = _config(tmp_path / "run", use_map=False, learning_rate=1e-4, planner="exact", planning_stride=1)
     RunDirectory(tmp_path / "run").write_config(config)
     saved = json.loads((tmp_path / "run" / "config.json").read_text())
     assert saved["train"]["ppo"]["num_envs"] == 4 and saved["train"]["network"]["use_map"] is False

@@ -252,8 +252,8 @@ def saved_train_fields(saved: dict) -> dict:
     - before the configs were nested (the committed runs in experiments/results/runs/): a flat
       "train" with the PPO fields, hidden_size, initial_stay_probability and the no_*_input flags,
       and the whole ExpoConfig in the top-level "network". Its network fields are taken from
-      "network"; it has no AgentConfig, which such a run always took at its defaults, so the
-      defaults of today's AgentConfig fill it.
+      "network"; it has no AgentConfig, which such a run always took at its defaults of then, so
+      ``LEGACY_VALUES`` (the exact planner at stride 1) and today's other AgentConfig defaults fill it.
 
     A run made before the end-to-end agents has no EndToEndConfig; it never used one, so its defaults fill it.
     A run made before a field of ``LEGACY_VALUES`` existed trained with that field's value there.
@@ -264,6 +264,7 @@ def saved_train_fields(saved: dict) -> dict:
     else:
         flat = {name: value for name, value in train.items() if name not in _OLD_INPUT_FLAGS}
         flat.update(saved.get("network") or {})
+        flat.update({name: value for name, value in LEGACY_VALUES.items() if name not in flat})  # before today's
         flat.update(_defaults(AgentConfig(), flat))
     flat.update(_defaults(EndToEndConfig(), flat))
     flat.update({name: value for name, value in LEGACY_VALUES.items() if name not in flat})
@@ -271,9 +272,10 @@ def saved_train_fields(saved: dict) -> dict:
 
 
 # What a run trained with before these fields existed (it never had the choice): 500-step training
-# episodes, the oracle's FOUND, a constant clip range and GAE bootstrapped on truncation.
+# episodes, the oracle's FOUND, a constant clip range, GAE bootstrapped on truncation, the exact planner
+# (AgentConfig.planner) and, for the flat layout that stored no AgentConfig, its planning stride of then (1).
 LEGACY_VALUES = {"training_step_budget": 500, "found_rule": "oracle", "clip_decay": False,
-                 "bootstrap_truncated": True}
+                 "bootstrap_truncated": True, "planner": "exact", "planning_stride": 1}
 
 
 def _defaults(config, present: dict) -> dict:
