@@ -5,6 +5,7 @@ import argparse
 import jax
 
 from jaxcam import compilation_cache, evaluate
+from jaxcam.training import cli
 
 
 def test_the_cache_is_on_by_default_in_its_directory_and_the_flag_turns_it_off(tmp_path, monkeypatch):
@@ -26,3 +27,11 @@ def test_the_cache_is_on_by_default_in_its_directory_and_the_flag_turns_it_off(t
 def test_evaluate_takes_the_cache_and_planner_options():
     arguments = evaluate.parse_arguments(["--no-compilation-cache", "--planner", "exact", "--planning-stride", "1"])
     assert arguments.no_compilation_cache and arguments.planner == "exact" and arguments.planning_stride == 1
+
+
+def test_train_takes_the_cache_options_beside_its_config(tmp_path):
+    cache, rest = cli.cache_options(["--num-envs", "4", "--compilation-cache", str(tmp_path), "--seed", "3"])
+    assert cache.compilation_cache == str(tmp_path) and not cache.no_compilation_cache
+    assert rest == ["--num-envs", "4", "--seed", "3"]
+    config = cli.parse_arguments(["--no-compilation-cache", "--num-envs", "4"])
+    assert config.ppo.num_envs == 4

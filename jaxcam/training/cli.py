@@ -9,10 +9,12 @@ checkpoint is saved and a line says so.
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 import tyro
 
+from jaxcam import compilation_cache
 from jaxcam.training.config import TrainConfig
 from jaxcam.training.loop import train
 from jaxcam.training.run_directory import TrainingFailed
@@ -22,15 +24,28 @@ EXIT_USER_ERROR = 2
 EXIT_FAILED = 1
 
 DESCRIPTION = ("python -m jaxcam.train: train the EXPO camera policy with PPO on top of a planner, or an end-to-end "
-               "agent.")
+               "agent. Compiled programs are kept in JAX's persistent compilation cache, so a second run of the "
+               "same shapes starts at once: --compilation-cache DIR (default $JAXCAM_COMPILATION_CACHE or "
+               "~/.cache/jaxcam/xla), --no-compilation-cache to compile afresh.")
+
+
+def cache_options(argv=None) -> tuple[argparse.Namespace, list[str]]:
+    """(the ``jaxcam.compilation_cache`` options, the other arguments: TrainConfig's). The cache is no part
+    of the config (config.json, resuming): the same run trains alike with it or without."""
+    parser = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    compilation_cache.add_argument(parser)
+    return parser.parse_known_args(sys.argv[1:] if argv is None else list(argv))
 
 
 def parse_arguments(argv=None) -> TrainConfig:
-    return tyro.cli(TrainConfig, args=argv, prog="python -m jaxcam.train", description=DESCRIPTION)
+    _, rest = cache_options(argv)
+    return tyro.cli(TrainConfig, args=rest, prog="python -m jaxcam.train", description=DESCRIPTION)
 
 
 def main(argv=None) -> int:
+    cache, _ = cache_options(argv)
     config = parse_arguments(argv)  # tyro prints the usage line and exits 2 on unknown options
+    compilation_cache.enable_from_arguments(cache)
     try:
         config.validate()
         summary = train(config)
