@@ -165,18 +165,27 @@ def test_agent_rule_calls_found_on_a_short_path_only_near_the_goal_and_plans_eac
 
 
 @functools.cache
-def _jitted_plan(navigation: str, core_config, agent_config):
-    from jaxcam.agents.planners import plan
+def _jitted_plan(navigation: str, core_config, agent_config, grid_shape):
+    """The wrapped env's planner, jitted. The incremental one is told that the mapper wrote the whole
+    grid (one box the grid's size at its corner): these tests hand it whole maps at once."""
+    from jaxcam.agents import incremental, planners
 
-    return jax.jit(functools.partial(plan, navigation, core_config=core_config, agent_config=agent_config))
+    if agent_config.planner == "exact":
+        return jax.jit(functools.partial(planners.plan, navigation, core_config=core_config,
+                                         agent_config=agent_config))
+    whole = jax.jit(functools.partial(incremental.plan, navigation, core_config=core_config,
+                                      agent_config=agent_config, box_shape=grid_shape))
+
+    def plan(*arguments, scene_extent):
+        return whole(*arguments, scene_extent=scene_extent, box_origins=jnp.zeros((1, 2), jnp.int32))
+
+    return plan
 
 
-def _plan_setup(house, navigation="occant"):
-    """(wrapped env, params, the start state of episode 0) under the agent's own FOUND, with the exact
-    planner: these tests hand it whole maps, where the incremental planner reads what a step's mapper
-    box changed (its equivalence on real steps is tested below)."""
+def _plan_setup(house, navigation="occant", planner="exact"):
+    """(wrapped env, params, the start state of episode 0) under the agent's own FOUND."""
     wrapped, params = _planner_env(house, navigation, "anticipated", found_rule="agent",
-                                   agent_config=AgentConfig(planner="exact"))
+                                   agent_config=AgentConfig(planner=planner))
     _, state = jax.jit(wrapped.reset_to_episode)(jax.random.PRNGKey(0), params, jnp.int32(0))
     return wrapped, params, state
 
@@ -184,13 +193,16 @@ def _plan_setup(house, navigation="occant"):
 def _plan_steps(setup, global_map, goal_seen, collided, steps=None):
     """The planner's found triggers over ``steps`` calls on a fixed map and pose (episode 0's start)."""
     wrapped, params, state = setup
-    plan = _jitted_plan(wrapped.navigation, wrapped.config.core, wrapped.agent_config)
+    plan = _jitted_plan(wrapped.navigation, wrapped.config.core, wrapped.agent_config, global_map.shape)
+    extra = {} if wrapped.agent_config.planner == "exact" else {
+        "scene_extent": wrapped.env.scene_extent(state.env, params)}
     planner_state = state.planner
     triggers = []
     for step, collided_now in enumerate(collided if steps is None else [collided] * steps):
         planner_state, _, trigger = plan(planner_state, jnp.asarray(global_map, jnp.uint8), state.env.pose,
                                          jnp.int32(0), jnp.int32(0), jnp.bool_(goal_seen), jnp.bool_(step == 0),
-                                         jnp.bool_(collided_now), params.episodes, params.scenes.occupancy[0])
+                                         jnp.bool_(collided_now), params.episodes, params.scenes.occupancy[0],
+                                         **extra)
         triggers.append(int(trigger))
     return triggers
 
@@ -199,13 +211,15 @@ def _true_map(params):
     return np.where(np.asarray(params.scenes.occupancy[0]), 2, 1).astype(np.uint8)
 
 
-def test_agent_rule_calls_found_when_a_completed_plan_cannot_reach_the_goal(house):
+@pytest.mark.parametrize("planner", ["exact", "incremental"])
+def test_agent_rule_calls_found_when_a_completed_plan_cannot_reach_the_goal(house, planner):
     """The reference's second trigger: a plan to the seen goal that fails (here a mapped ring of
-    walls around the goal) makes the planner call FOUND, once the plan is complete."""
+    walls around the goal) makes the planner call FOUND, once the plan is complete; the incremental
+    planner calls it alike."""
     from jaxcam.agents.planners import NOT_CALLED, PLANNING_FAILED
 
     interval = AgentConfig().replan_interval
-    setup = _plan_setup(house)
+    setup = _plan_setup(house, planner=planner)
     params = setup[1]
     global_map = _true_map(params)
     row, col = np.asarray(params.episodes.goal_cells[0, 0])
@@ -220,12 +234,13 @@ def test_agent_rule_calls_found_when_a_completed_plan_cannot_reach_the_goal(hous
     assert set(triggers) == {NOT_CALLED}
 
 
-def test_agent_rule_calls_found_after_five_collisions_in_a_row(house):
+@pytest.mark.parametrize("planner", ["exact", "incremental"])
+def test_agent_rule_calls_found_after_five_collisions_in_a_row(house, planner):
     """The reference's third trigger: 5 blocked moves in a row with the goal seen; a free move
-    resets the count, and with the goal unseen nothing is called."""
+    resets the count, and with the goal unseen nothing is called (by either planner)."""
     from jaxcam.agents.planners import COLLISIONS, NOT_CALLED
 
-    setup = _plan_setup(house)
+    setup = _plan_setup(house, planner=planner)
     global_map = _true_map(setup[1])
     bumps = [False, True, True, True, True, False, True, True, True, True, True]
     triggers = _plan_steps(setup, global_map, True, bumps)
@@ -322,6 +337,8 @@ def test_the_incremental_planner_plans_what_the_exact_one_plans(house, navigatio
     """The incremental planner (masks derived only where the map and the agent changed) keeps
     exactly the exact planner's masks, coarsened onto its planning grid, at every step, and so
     takes the same navigation actions and calls FOUND alike, over every rule camera."""
+    from jaxcam.agents.planners import PATH_SHORT
+
     bank, _, _, _ = house
     config = EpisodeConfig(num_goals=2)
     episode_set, fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 4, 11, config,
@@ -335,6 +352,8 @@ def test_the_incremental_planner_plans_what_the_exact_one_plans(house, navigatio
         params, episode_index, camera_index, keys)) for planner in ("incremental", "exact")}
     assert traces["incremental"]["bits_match"].all(), "the planning cells' bits left the exact masks"
     assert traces["incremental"]["count_match"].all()
+    # The rollouts call FOUND on short paths (the other triggers, rare here, are tested on crafted maps above).
+    assert (traces["exact"]["trigger"] == PATH_SHORT).any(), "no FOUND called: the triggers compare nothing"
     if stride == 2:  # at stride 1 the follower reads a window in local coordinates (rounding may differ)
         for name in ("action", "trigger", "following_goal", "visited", "bumped"):
             np.testing.assert_array_equal(traces["incremental"][name], traces["exact"][name], err_msg=name)
