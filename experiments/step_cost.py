@@ -53,7 +53,8 @@ def score(agent_name: str, planner: str, family: str, num_episodes: int, num_goa
     summary = evaluator((0,))
     seconds = time.perf_counter() - start
     per_episode = {metric: (np.asarray(summary["per_episode"][metric]) * 100.0).tolist() for metric in METRICS}
-    return {"agent": agent_name, "planner": planner, "seconds": seconds, "per_episode": per_episode,
+    return {"agent": agent_name, "planner": planner, "found_rule": summary["found_rule"], "seconds": seconds,
+            "per_episode": per_episode,
             **{metric: float(np.mean(values)) for metric, values in per_episode.items()}}
 
 
@@ -86,8 +87,10 @@ def identical(row: dict, other: dict) -> int:
 
 
 def markdown(rows: list[dict], command: str, num_episodes: int, family: str) -> str:
+    rules = sorted({row.get("found_rule", "oracle") for row in rows})
     lines = [f"Command: `{command}`", "",
-             f"{family} test, first {num_episodes} episodes, evaluation seed 0; planner PLANNER:STRIDE "
+             f"{family} test, first {num_episodes} episodes, evaluation seed 0, FOUND called by the "
+             f"{' / '.join(rules)} rule; planner PLANNER:STRIDE "
              f"(AgentConfig.planner, planning_stride); change: against {REFERENCE} (today's exact planner) on the "
              "same episodes, +- its paired standard error; same: episodes whose SPL, success and progress are "
              "equal. Seconds: the evaluation's wall time with compilation (a loaded 2-core CPU: compare only "
