@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import tyro
 
-from jaxcam import buckets, checkpoint, distributed, progress
+from jaxcam import buckets, checkpoint, compilation_cache, distributed, progress
 from jaxcam import episodes as episode_module
 from jaxcam.agents import (
     Agent,
@@ -44,7 +44,7 @@ from jaxcam.agents import (
     rule_camera,  # noqa: F401  (its home is jaxcam.agents.cameras; some callers import it here)
 )
 from jaxcam.agents.planners import FOUND_TRIGGERS
-from jaxcam.config import AgentConfig, WorldConfig, _require, require_seeds
+from jaxcam.config import PLANNERS, AgentConfig, WorldConfig, _require, require_seeds
 from jaxcam.scenario import ScenarioConfig
 
 METRICS = ("success", "progress", "spl", "ppl", "motor_use")
@@ -377,9 +377,12 @@ class EvaluateConfig:
     """Envs per compiled chunk."""
     devices: int | None = None
     """Local devices to spread each chunk's episodes over (default: all)."""
-    planning_stride: int = 1
+    planning_stride: int = AgentConfig.planning_stride
     """Map cells per planning cell of the fbe / occant wavefront: 2 plans on a 2x coarser grid (4x fewer cells),
     about 2x faster on a CPU at the same SPL within noise; 1 plans on the map's cells."""
+    planner: str = AgentConfig.planner
+    """The fbe / occant planner's masks: exact (the reference: recomputed over the grid every step) or incremental
+    (derived where the map changed; the same paths at the same stride, faster)."""
     num_buckets: int = 1
     """Sweep the scenes in this many buckets of similar size, each on a grid its size: the same episodes and
     results with less padding; 1: one padded bank."""
@@ -398,12 +401,14 @@ class EvaluateConfig:
         _require(len(self.seeds) >= 1, "--seeds needs at least one seed")
         require_seeds(self.seeds, "--seeds")
         _require(self.planning_stride in (1, 2), f"--planning-stride must be 1 or 2, got {self.planning_stride}")
+        _require(self.planner in PLANNERS, f"--planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
         return self
 
 
 def parse_arguments(argv=None) -> EvaluateConfig:
-    return tyro.cli(EvaluateConfig, args=argv, prog="python -m jaxcam.evaluate",
-                    description=EvaluateConfig.__doc__)
+    _, rest = compilation_cache.split_arguments(argv)
+    return tyro.cli(EvaluateConfig, args=rest, prog="python -m jaxcam.evaluate",
+                    description=EvaluateConfig.__doc__ + compilation_cache.HELP)
 
 
 def check_trained_for(checkpoint_dir, trained: Agent, trained_goals: int, agents, num_goals: int) -> None:
@@ -451,7 +456,7 @@ def agent_policies(config: EvaluateConfig) -> list[AgentPolicy]:
     """Each agent of ``--agents`` ready to act: a rule agent with the planner's options, a learned one with the
     checkpoint's policy (checked to be the agent and the goal count it trained). ValueError naming the fix."""
     agents = [Agent.parse(text) for text in config.agents]
-    planner = AgentConfig(planning_stride=config.planning_stride)
+    planner = AgentConfig(planning_stride=config.planning_stride, planner=config.planner)
     learned = [agent for agent in agents if agent.learned]
     trained = None
     if learned:
@@ -461,14 +466,15 @@ def agent_policies(config: EvaluateConfig) -> list[AgentPolicy]:
         trained = load_agent(config.checkpoint, greedy=config.greedy)
         check_trained_for(config.checkpoint, trained.agent, trained.num_goals, learned, config.scenario.num_goals)
         # The planner it trained with, at the stride asked for.
-        trained = dataclasses.replace(trained, planner=dataclasses.replace(trained.planner,
-                                                                           planning_stride=config.planning_stride))
+        trained = dataclasses.replace(trained, planner=dataclasses.replace(
+            trained.planner, planning_stride=config.planning_stride, planner=config.planner))
     return [dataclasses.replace(trained, agent=agent) if agent.learned else AgentPolicy(agent, planner=planner)
             for agent in agents]
 
 
 def main(argv=None) -> int:
     config = parse_arguments(argv)  # tyro prints the usage line and exits 2 on unknown options
+    compilation_cache.enable_from_arguments(compilation_cache.split_arguments(argv)[0])
     command = "python -m jaxcam.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         config.validate()

@@ -54,11 +54,13 @@ def params(tiny_house):
     return EnvParams(scenes=bank, episodes=episodes.make_bank(episode_set, fields))
 
 
-def _env(navigation, camera, step_budget=None):
+def _env(navigation, camera, step_budget=None, opening_turns=None):
     config = env_config(navigation, camera, TINY_NETWORK, num_goals=1)
     if step_budget is not None:
         world = dataclasses.replace(config.core.world, step_budget=step_budget)
         config = config.replace(core=config.core.replace(world=world))
+    if opening_turns is not None:
+        config = config.replace(episode=dataclasses.replace(config.episode, opening_turns=opening_turns))
     return MultiON(config)
 
 
@@ -208,7 +210,9 @@ TRAINED = [("ddppo", "fixed"), ("multion", "expo")] + [
 
 @pytest.mark.parametrize(("navigation", "camera"), TRAINED)
 def test_a_short_training_improves_the_return(params, navigation, camera):
-    env = _env(navigation, camera, step_budget=32)
+    # No opening turns: they would face the body away from the corridor on 3 of the 32 steps, and always-FORWARD
+    # (what the test's margin is sized for) would no longer pay.
+    env = _env(navigation, camera, step_budget=32, opening_turns=0)
     wrapped = EndToEndEnv(env, camera)
     network = make_network(navigation, camera, TINY_NETWORK, TINY_CAMERA, env)
     # A learning rate 40 times the paper's and normalised advantages: learning shows within 80 updates.

@@ -13,6 +13,7 @@ import sys
 
 import tyro
 
+from jaxcam import compilation_cache
 from jaxcam.training.config import TrainConfig
 from jaxcam.training.loop import train
 from jaxcam.training.run_directory import TrainingFailed
@@ -22,15 +23,20 @@ EXIT_USER_ERROR = 2
 EXIT_FAILED = 1
 
 DESCRIPTION = ("python -m jaxcam.train: train the EXPO camera policy with PPO on top of a planner, or an end-to-end "
-               "agent.")
+               "agent. Compiled programs are kept in JAX's persistent compilation cache, so a second run of the "
+               "same shapes starts at once: --compilation-cache DIR (default $JAXCAM_COMPILATION_CACHE or "
+               "~/.cache/jaxcam/xla), --no-compilation-cache to compile afresh.")
 
 
 def parse_arguments(argv=None) -> TrainConfig:
-    return tyro.cli(TrainConfig, args=argv, prog="python -m jaxcam.train", description=DESCRIPTION)
+    _, rest = compilation_cache.split_arguments(argv)
+    return tyro.cli(TrainConfig, args=rest, prog="python -m jaxcam.train", description=DESCRIPTION)
 
 
 def main(argv=None) -> int:
+    cache, _ = compilation_cache.split_arguments(argv)
     config = parse_arguments(argv)  # tyro prints the usage line and exits 2 on unknown options
+    compilation_cache.enable_from_arguments(cache)
     try:
         config.validate()
         summary = train(config)
