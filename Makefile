@@ -1,7 +1,7 @@
 # jaxcam: common tasks. `make setup` once, then `make test`.
 PYTHON ?= .venv/bin/python
 
-.PHONY: setup test test-quick lint bench paper clean
+.PHONY: setup test test-all lint bench paper clean
 
 setup:
 	python3 -m venv .venv
@@ -10,13 +10,14 @@ setup:
 
 # Two or more workers (one per core, at most 4), each test file on one worker so that module
 # fixtures (a trained run, a 4-device subprocess) are built once; compilation is single-threaded,
-# so on CI's 2 cores this takes about half the time of a plain `pytest`.
+# so on CI's 2 cores this takes about half the time of a plain `pytest`. `make test` (CI's) runs every
+# test but those marked slow: the longer trainings and the redundant cases of the costliest
+# equivalence checks, which `make test-all` adds (docs/design/performance.md, "The test suite").
 test:
-	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile
-
-# The quick subset: every test but those marked slow (the trainings and the long evaluations).
-test-quick:
 	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile -m "not slow"
+
+test-all:
+	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile
 
 lint:
 	$(PYTHON) -m ruff check jaxcam tests benchmarks experiments

@@ -126,7 +126,7 @@ def _agent_rule_rollout(navigation: str, steps: int):
     return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
 
 
-@pytest.mark.parametrize("navigation", ["fbe", "occant"])
+@pytest.mark.parametrize("navigation", [pytest.param("fbe", marks=pytest.mark.slow), "occant"])
 @settings(max_examples=2, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_agent_rule_calls_found_on_a_short_path_only_near_the_goal_and_plans_each_goal_afresh(tiny_house,
@@ -250,6 +250,7 @@ def test_planners_find_goals_and_metrics_obey_their_bounds(house):
         assert np.all(np.diff(area, axis=1) >= -1e-4), "explored area never shrinks within an episode"
 
 
+@pytest.mark.slow
 def test_planners_on_the_map_cells_find_goals(house):
     for planner in ("incremental", "exact"):
         for name in ("occant+fixed", "fbe+fixed"):
@@ -322,8 +323,11 @@ def _planner_rollout(navigation: str, planner: str, stride: int, steps: int):
     return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
 
 
-@pytest.mark.parametrize("navigation", ["fbe", "occant"])
-@pytest.mark.parametrize("stride", [1, 2])
+# Each case compiles two 160-step rollouts of every rule camera (minutes on 2 CPU cores): the default suite
+# checks occant at stride 2, the slow suite (make test-all) every case.
+@pytest.mark.parametrize(("navigation", "stride"), [pytest.param("fbe", 1, marks=pytest.mark.slow),
+                                                    pytest.param("fbe", 2, marks=pytest.mark.slow),
+                                                    pytest.param("occant", 1, marks=pytest.mark.slow), ("occant", 2)])
 def test_the_incremental_planner_plans_what_the_exact_one_plans(house, navigation, stride):
     """The incremental planner (masks derived only where the map and the agent changed) keeps
     exactly the exact planner's masks, coarsened onto its planning grid, at every step, and so
@@ -438,6 +442,7 @@ def geodesic_field(free, sources):
     return geodesic.distance_field(free, sources, 1.0)
 
 
+@pytest.mark.slow
 def test_evaluation_with_one_seed_is_bit_identical_on_rerun(house):
     first, _ = _sweep(house, "fbe+random", seed=3, steps=60)
     second, _ = _sweep(house, "fbe+random", seed=3, steps=60)

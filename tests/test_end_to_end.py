@@ -134,7 +134,8 @@ def test_network_shapes_and_parameter_counts(params, navigation, camera):
         assert logits.shape == (2, 3)
 
 
-@pytest.mark.parametrize("camera", ["naive", "expo", "separated"])
+@pytest.mark.parametrize("camera", [pytest.param("naive", marks=pytest.mark.slow), "expo",
+                                    pytest.param("separated", marks=pytest.mark.slow)])
 def test_the_camera_head_sees_the_camera_inputs_only_with_expo(params, camera):
     env = _env("ddppo", camera)
     network = make_network("ddppo", camera, TINY_NETWORK, TINY_CAMERA, env)
@@ -157,6 +158,7 @@ def test_the_camera_head_sees_the_camera_inputs_only_with_expo(params, camera):
         assert navigation_difference == 0.0
 
 
+@pytest.mark.slow
 def test_four_cameras_render_the_four_single_camera_views_and_map_them_all(params):
     four = _env("ddppo", "four")
     single = _env("ddppo", "fixed")
@@ -208,6 +210,7 @@ TRAINED = [("ddppo", "fixed"), ("multion", "expo")] + [
                                ("ddppo", "four"), ("multion", "enhanced"))]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("navigation", "camera"), TRAINED)
 def test_a_short_training_improves_the_return(params, navigation, camera):
     # No opening turns: they would face the body away from the corridor on 3 of the 32 steps, and always-FORWARD
@@ -267,6 +270,7 @@ def test_a_too_small_image_is_refused_by_name():
     TrainConfig.flat(agent="multion+expo", image_size=36).validate()
 
 
+@pytest.mark.slow
 def test_a_trained_end_to_end_policy_loads_by_its_family(tmp_path, capsys):
     from jaxcam import evaluate
     from jaxcam.agents.learned import learned_network, load_policy

@@ -193,7 +193,8 @@ def test_relax_cells_many_rounds_in_one_call_reach_the_field(layout):
     np.testing.assert_array_equal(np.asarray(jitted_relax(layout, 1)(relaxed, free)), np.asarray(relaxed))
 
 
-@pytest.mark.parametrize("layout", ["gpu", "blocks of 2", "blocks of 5", "blocks of 64"])
+@pytest.mark.parametrize("layout", ["gpu", "blocks of 2", "blocks of 5",
+                                    pytest.param("blocks of 64", marks=pytest.mark.slow)])
 def test_row_blocks_give_the_same_values(layout):
     # Blocks only regroup the row updates; 5 does not divide the 15 rows, 64 exceeds them.
     free, sources = random_grid(7, (16, 13), 0.3, 2)
@@ -582,6 +583,7 @@ def test_each_entry_point_traces_once():
     )
 
 
+@pytest.mark.slow
 def test_vmap_equals_loop():
     batch = [random_grid(seed, (14, 15), 0.25, 2) for seed in range(5)]
     free = np.stack([case[0] for case in batch])

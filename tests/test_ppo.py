@@ -212,7 +212,8 @@ def _value_of_ones(trainer, runner_state):
                                jnp.ones(1, bool))[2][0])
 
 
-@pytest.mark.parametrize("final_observation, ending", [(True, "truncate"), (False, "truncate"), (True, "terminate")])
+@pytest.mark.parametrize("final_observation, ending", [(True, "truncate"), (False, "truncate"),
+                                                       pytest.param(True, "terminate", marks=pytest.mark.slow)])
 def test_truncation_bootstrap_learns_the_infinite_horizon_value(final_observation, ending):
     gamma, horizon = 0.9, 10
     env = ConstantRewardEnv(horizon, final_observation=final_observation, ending=ending)
@@ -253,6 +254,7 @@ def test_rollout_bootstraps_with_the_final_observation_value():
         np.testing.assert_array_equal(np.asarray(rollout.observation)[1:][truncated[:-1]], 0.0)
 
 
+@pytest.mark.slow
 def test_seeds_vmapped_in_one_program_equal_separate_runs():
     config = PPOConfig(num_envs=4, num_steps=8, total_frames=4 * 8 * 2, num_minibatches=2)
     trainer = make_trainer(config, CueMemoryEnv(), None, RecurrentMLPActorCritic(2, encoder_size=8, hidden_size=8))
@@ -380,6 +382,7 @@ def test_recurrent_loss_rerun_reproduces_the_rollout():
     assert not np.allclose(wrong, rollout.value, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_recurrent_policy_learns_to_remember_the_cue():
     config = PPOConfig(num_envs=8, num_steps=24, total_frames=8 * 24 * 120, update_epochs=4, num_minibatches=2,
                        learning_rate=3e-3, entropy_coefficient=0.01, max_grad_norm=0.5)
@@ -409,6 +412,7 @@ def test_multi_head_log_prob_and_entropy_sum_over_heads():
                                np.asarray(jax.nn.log_softmax(logits[0]))[np.arange(5), np.asarray(single)], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_two_head_env_learns_both_heads():
     config = PPOConfig(num_envs=8, num_steps=16, total_frames=8 * 16 * 60, update_epochs=4, num_minibatches=4,
                        learning_rate=3e-3, max_grad_norm=0.5)
@@ -423,6 +427,7 @@ def test_two_head_env_learns_both_heads():
 
 
 # ---------------------------------------------------------------------------- determinism and resume
+@pytest.mark.slow
 def test_train_is_deterministic_and_chunked_runs_resume_exactly():
     # The recurrent network: the hidden state and episode flags must carry across chunks too.
     network = RecurrentMLPActorCritic(2, encoder_size=8, hidden_size=8)

@@ -355,6 +355,7 @@ def test_cli_errors_exit_2(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_evaluate_loads_the_trained_camera(straight_run, tmp_path, capsys):
     straight, _ = straight_run
     arguments = ["--agents", "occant+expo", "occant+fixed", "--checkpoint", str(straight), "--family", "transfer",
