@@ -25,6 +25,7 @@ from jaxcam import checkpoint, evaluate
 from jaxcam.training import RunDirectory, TrainConfig, journal, loop, main, train
 from jaxcam.training.lock import LOCK_FILE
 from jaxcam.training.run_directory import JOURNALS, NonFiniteWeights
+from jaxcam.training.setup import ChunkRunner
 from jaxcam.training.signals import EXIT_TERMINATED
 
 # 4 envs x 8 steps = 32 frames per update; 4 updates; chunks (and checkpoints) of 2 updates; a small map
@@ -324,7 +325,8 @@ def _poisoned_after(chunks: int, monkeypatch):
                 state = state.replace(params=params)
             return state, metrics
 
-        return dataclasses.replace(setup, run_chunk=run_chunk)
+        # The poisoned runner compiles the program it wraps (training compiles it ahead of the first chunk).
+        return dataclasses.replace(setup, run_chunk=ChunkRunner(run_chunk, setup.run_chunk.compile))
 
     monkeypatch.setattr(loop, "build", build)
 
