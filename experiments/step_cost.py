@@ -25,10 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxcam.agents import Agent
+from jaxcam.agents import AgentPolicy
 from jaxcam.config import PLANNERS, AgentConfig
 from jaxcam.episodes import subset
 from jaxcam.evaluate import Evaluator, episode_set_for
+from jaxcam.scenario import ScenarioConfig
 
 METRICS = ("spl", "success", "progress")
 REFERENCE = "exact:1"
@@ -47,8 +48,9 @@ def score(agent_name: str, planner: str, family: str, num_episodes: int, num_goa
     """Per-episode metrics (x 100) of one agent with one planner, and the wall time."""
     episode_set = episode_set_for(family, "test", num_goals)
     episode_set = subset(episode_set, min(num_episodes, episode_set.num_episodes))
-    evaluator = Evaluator(Agent.parse(agent_name), family, "test", episode_set, batch_size=batch_size,
-                          agent_config=parse_planner(planner), progress=False, num_buckets=num_buckets)
+    evaluator = Evaluator(AgentPolicy.of(agent_name, parse_planner(planner)),
+                          ScenarioConfig(family=family, split="test", num_goals=num_goals), episode_set,
+                          batch_size=batch_size, progress=False, num_buckets=num_buckets)
     start = time.perf_counter()
     summary = evaluator((0,))
     seconds = time.perf_counter() - start

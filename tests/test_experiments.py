@@ -150,3 +150,18 @@ def test_the_training_runs_files_parse():
             if line.strip() and not line.startswith("#"):
                 name, *options = shlex.split(line)
                 parse_arguments(["--out", f"runs/{name}", *options]).validate()
+
+
+def test_step_cost_scores_both_planners_on_the_same_episodes(tmp_path):
+    """experiments.step_cost end to end on two episodes: each planner's row, and the incremental one's
+    change against the exact one."""
+    from experiments import step_cost
+
+    out = tmp_path / "step_cost"
+    assert step_cost.main(["--agents", "occant+fixed", "--planners", "exact:1", "incremental:2", "--num-episodes",
+                           "2", "--batch-size", "2", "--out", str(out)]) == 0
+    rows = json.loads(out.with_suffix(".json").read_text())
+    assert [(row["agent"], row["planner"]) for row in rows] == [("occant+fixed", "exact:1"),
+                                                               ("occant+fixed", "incremental:2")]
+    assert all(row["found_rule"] == "agent" for row in rows) and rows[1]["spl_change"] is not None
+    assert "| occant+fixed | incremental:2 |" in out.with_suffix(".md").read_text()
