@@ -46,7 +46,7 @@ from jax import lax
 
 from jaxcam import geodesic
 from jaxcam.agents import planners
-from jaxcam.agents.planners import COLLISIONS, LOCAL_RADIUS, NO_GOAL, NOT_CALLED, PATH_SHORT, PLANNING_FAILED
+from jaxcam.agents.planners import LOCAL_RADIUS, NO_GOAL
 from jaxcam.config import AgentConfig
 from jaxcam.grid import inflation_offsets
 from jaxcam.kinematics import position_cell
@@ -385,14 +385,9 @@ def plan(
     action = geodesic.navigation_action(window_field * world.cell_size, local_position, pose.body_heading,
                                         core_config, obstacles=obstacles_here)
 
-    collisions = jnp.where(episode_start | ~collided, 0, state.collisions + 1).astype(jnp.int32)
-    planning_goal = goal_seen & (following_goal == goal_index)
-    neighbourhood = geodesic.centred_window(building, planning_cell, 1, jnp.inf)
-    failed = goal_seen & (target_goal == goal_index) & complete & ~jnp.isfinite(neighbourhood).any()
-    found_trigger = jnp.select(
-        [planning_goal & (path_cells * world.cell_size < agent_config.found_call_distance), failed,
-         goal_seen & (collisions >= agent_config.found_call_collisions)],
-        [PATH_SHORT, PLANNING_FAILED, COLLISIONS], NOT_CALLED).astype(jnp.int32)
+    collisions, found_trigger = planners.found_call(state.collisions, episode_start, collided, goal_seen, goal_index,
+                                                    following_goal, target_goal, complete, building, planning_cell,
+                                                    path_cells, world, agent_config)
     new_state = IncrementalPlannerState(
         building=building, following=following, following_origin=following_origin, age=age,
         building_goal=target_goal, following_goal=following_goal, collisions=collisions, blocks=blocks,

@@ -184,6 +184,23 @@ def frontier_cells(global_map, free, agent_cell, min_distance_cells: float, visi
     return (global_map == 1) & beside & free & far
 
 
+def found_call(collisions, episode_start, collided, goal_seen, goal_index, following_goal, target_goal, complete,
+               building, planning_cell, path_cells, world, agent_config):
+    """(blocked moves in a row, the FOUND trigger) of one step, for the exact and the incremental planner alike
+    (``FOUND_TRIGGERS``: the reference's three, for a goal already seen)."""
+    collisions = jnp.where(episode_start | ~collided, 0, collisions + 1).astype(jnp.int32)
+    planning_goal = goal_seen & (following_goal == goal_index)
+    # A completed plan to the goal that reaches neither the agent's planning cell nor one beside
+    # it (the agent can stand in an inflated obstacle cell of the built map, never in a wall).
+    neighbourhood = geodesic.centred_window(building, planning_cell, 1, jnp.inf)
+    failed = goal_seen & (target_goal == goal_index) & complete & ~jnp.isfinite(neighbourhood).any()
+    trigger = jnp.select(
+        [planning_goal & (path_cells * world.cell_size < agent_config.found_call_distance), failed,
+         goal_seen & (collisions >= agent_config.found_call_collisions)],
+        [PATH_SHORT, PLANNING_FAILED, COLLISIONS], NOT_CALLED).astype(jnp.int32)
+    return collisions, trigger
+
+
 def plan(
     navigation: str,
     planner_state: PlannerState,
@@ -293,16 +310,9 @@ def plan(
         action = geodesic.navigation_action(
             window * world.cell_size, local_position, pose.body_heading, core_config,
             obstacles=geodesic.centred_window(known_obstacles, agent_cell, LOCAL_RADIUS, True))
-    collisions = jnp.where(episode_start | ~collided, 0, planner_state.collisions + 1).astype(jnp.int32)
-    planning_goal = goal_seen & (following_goal == goal_index)
-    # A completed plan to the goal that reaches neither the agent's planning cell nor one beside
-    # it (the agent can stand in an inflated obstacle cell of the built map, never in a wall).
-    neighbourhood = geodesic.centred_window(building, planning_cell, 1, jnp.inf)
-    failed = goal_seen & (target_goal == goal_index) & complete & ~jnp.isfinite(neighbourhood).any()
-    found_trigger = jnp.select(
-        [planning_goal & (path_cells * world.cell_size < agent_config.found_call_distance), failed,
-         goal_seen & (collisions >= agent_config.found_call_collisions)],
-        [PATH_SHORT, PLANNING_FAILED, COLLISIONS], NOT_CALLED).astype(jnp.int32)
+    collisions, found_trigger = found_call(planner_state.collisions, episode_start, collided, goal_seen, goal_index,
+                                           following_goal, target_goal, complete, building, planning_cell,
+                                           path_cells, world, agent_config)
     new_state = PlannerState(
         following=following,
         building=building,
