@@ -19,7 +19,10 @@ times the one-device rate. With ``--num-seeds`` the training seeds run side by s
 all seeds, and ``seed_cost`` is the time of an update against the one-seed update of the same call.
 ``--num-buckets 1 3`` trains on size-bucketed scene banks (``python -m jaxcam.train --num-buckets``)
 beside the padded bank (1, measured first) in the same call; ``bucket_speedup`` is the rate over
-the padded bank's at the same envs.
+the padded bank's at the same envs. ``--networks authors cpu`` measures the authors' camera network
+(``ExpoConfig``'s defaults) and the CPU preset's smaller one (``python -m jaxcam.train --preset cpu``) in the
+same call; ``network_speedup`` is a row's rate over the first network's with the same envs, buckets,
+planner and seeds, and ``1 - rollout_share`` the learning's share of an update.
 Appends to ``benchmarks/results/train.md`` and ``train.jsonl``.
 """
 
@@ -31,12 +34,16 @@ import dataclasses
 from benchmarks import env as env_benchmark
 from benchmarks.harness import ResultWriter, device_memory_bytes, keeping_rows, time_compiled, time_training_chunks
 from jaxcam import geodesic
+from jaxcam.agents.networks import ExpoConfig
 from jaxcam.ppo import PPOConfig, make_trainer, seed_slice
 from jaxcam.training import INFO_KEYS, TrainConfig, build, chunk_runner, initial_runner_state, place
+from jaxcam.training.presets import preset
 
 COLUMNS = ["benchmark", "variant", "num_envs", "devices", "grid", "steps_per_second", "us_per_env_step",
            "compile_seconds", "rollout_share", "scaling_efficiency", "num_seeds", "seed_cost", "num_buckets",
-           "bucket_speedup", "planner_speedup", "device_memory_mb"]
+           "bucket_speedup", "planner_speedup", "network_speedup", "device_memory_mb"]
+# The camera networks --networks names: the authors' (the default) and the CPU preset's.
+NETWORKS = {"authors": ExpoConfig(), "cpu": preset("cpu").network}
 
 
 def with_epochs(setup, unroll_epochs: bool | None):
@@ -53,8 +60,9 @@ def with_epochs(setup, unroll_epochs: bool | None):
 
 def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, single_device_rate=None,
           unroll_epochs: bool | None = None, one_seed_update_seconds=None, padded_rate=None,
-          reference_rate=None) -> tuple[float, float]:
-    """Measure one config; (frames/s, seconds per update)."""
+          reference_rate=None, network_rates=None) -> tuple[float, float]:
+    """Measure one config; (frames/s, seconds per update). ``network_rates``: the first network's rate per
+    (envs, buckets, planner, seeds), filled by the first network's rows and read by the others'."""
     setup = with_epochs(build(config), unroll_epochs)
     trainer = setup.trainer
     runner_state = place(setup, initial_runner_state(setup, config))  # seed axis first
@@ -71,9 +79,16 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
     shapes = " + ".join("x".join(str(n) for n in bank.scenes.shape) for bank in banks)
     grid = f"{shapes} {config.family}/{config.split}"
     epochs = "unrolled" if trainer.unroll_epochs else "scanned"
-    agents = config.agents
+    agents, network = config.agents, config.network
+    convs = "/".join(map(str, network.map_channels))
     variant = (f"{config.agent} ({agents.planner} planner, planning stride {agents.planning_stride}, "
-               f"{geodesic.sweep_layout().label()}), {config.ppo.num_steps}-step rollouts, epochs {epochs}")
+               f"{geodesic.sweep_layout().label()}), {config.ppo.num_steps}-step rollouts, epochs {epochs}, GRU "
+               f"{network.hidden_size}, map convs {convs}, FC {network.map_features}")
+    same = (config.ppo.num_envs, config.num_buckets, agents.planner, agents.planning_stride, config.num_seeds)
+    network_speedup = None
+    if network_rates is not None:
+        network_speedup = rate / network_rates[same] if same in network_rates else None
+        network_rates.setdefault(same, rate)
     writer.add(benchmark="train_update", variant=variant,
                num_envs=config.ppo.num_envs, devices=devices, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, compile_seconds=compile_seconds,
@@ -83,6 +98,7 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
                seed_cost=None if one_seed_update_seconds is None else seconds / one_seed_update_seconds,
                num_buckets=config.num_buckets, bucket_speedup=None if padded_rate is None else rate / padded_rate,
                planner_speedup=None if reference_rate is None else rate / reference_rate,
+               network_speedup=network_speedup,
                device_memory_mb=None if memory is None else memory / 2**20)
     return rate, seconds
 
@@ -91,6 +107,12 @@ def parse_planner(text: str) -> tuple[str, int]:
     """``"exact:1"`` -> ("exact", 1): an AgentConfig.planner and planning_stride."""
     agent_config = env_benchmark.parse_planner(text)
     return agent_config.planner, agent_config.planning_stride
+
+
+def network_fields(network: ExpoConfig) -> dict:
+    """The flat TrainConfig fields of a camera network's shape."""
+    return {"hidden_size": network.hidden_size, "map_channels": network.map_channels,
+            "map_features": network.map_features}
 
 
 def training_config(arguments, num_envs: int, devices: int, **changes) -> TrainConfig:
@@ -124,6 +146,9 @@ def main(argv=None):
     parser.add_argument("--planners", nargs="+", default=None, metavar="PLANNER:STRIDE",
                         help="planners to train with, each as AgentConfig.planner:planning_stride (e.g. exact:1 "
                              "incremental:2); the first is the reference of planner_speedup (default: AgentConfig's)")
+    parser.add_argument("--networks", nargs="+", default=["authors"], choices=sorted(NETWORKS),
+                        help="camera networks to train (authors: ExpoConfig's defaults; cpu: the --preset cpu "
+                             "network); the first is the reference of network_speedup")
     parser.add_argument("--num-train-episodes", type=int, default=32,
                         help="episode bank size (the step cost does not depend on it; sampling does)")
     arguments = parser.parse_args(argv)
@@ -132,32 +157,37 @@ def main(argv=None):
     unroll_choices = {"auto": [None], "yes": [True], "no": [False], "both": [True, False]}[arguments.unroll]
     combinations = [(n, u) for n in arguments.batches for u in unroll_choices]
     planners = [parse_planner(text) for text in arguments.planners] if arguments.planners else [None]
+    network_rates: dict = {}
     with keeping_rows(writer):
-        for num_envs, unroll in combinations:
-            if len(planners) > 1:  # the planners side by side on one device, the first the reference
+        for (num_envs, unroll), name in ((combination, name) for name in arguments.networks
+                                         for combination in combinations):
+            shape = network_fields(NETWORKS[name])
+            if arguments.planners:  # each planner on one device, the first the reference of the others
                 for num_buckets in arguments.num_buckets:
                     reference_rate = None
                     for planner, stride in planners:
                         config = training_config(arguments, num_envs, 1, planner=planner, planning_stride=stride,
-                                                 num_buckets=num_buckets)
+                                                 num_buckets=num_buckets, **shape)
                         rate, _ = bench(writer, config, arguments.updates_per_chunk, arguments.repeats, None, unroll,
-                                        reference_rate=reference_rate)
+                                        reference_rate=reference_rate, network_rates=network_rates)
                         reference_rate = rate if reference_rate is None else reference_rate
                 continue
             per_device = num_envs
             single_device_rate = None
             for devices in arguments.devices:
-                config = training_config(arguments, per_device * devices, devices)
+                config = training_config(arguments, per_device * devices, devices, **shape)
                 rate, update_seconds = bench(writer, config, arguments.updates_per_chunk, arguments.repeats,
-                                             single_device_rate, unroll)
+                                             single_device_rate, unroll, network_rates=network_rates)
                 if devices == 1:
                     single_device_rate = rate
                     for num_seeds in sorted(set(arguments.num_seeds) - {1}):
                         bench(writer, dataclasses.replace(config, num_seeds=num_seeds).validate(),
-                              arguments.updates_per_chunk, arguments.repeats, None, unroll, update_seconds)
+                              arguments.updates_per_chunk, arguments.repeats, None, unroll, update_seconds,
+                              network_rates=network_rates)
                     for num_buckets in sorted(set(arguments.num_buckets) - {1}):
                         bench(writer, dataclasses.replace(config, num_buckets=num_buckets).validate(),
-                              arguments.updates_per_chunk, arguments.repeats, None, unroll, padded_rate=rate)
+                              arguments.updates_per_chunk, arguments.repeats, None, unroll, padded_rate=rate,
+                              network_rates=network_rates)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

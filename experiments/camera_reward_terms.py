@@ -5,14 +5,14 @@ Usage::
     python -m experiments.camera_reward_terms --out experiments/results/camera_reward_terms
     python -m experiments.camera_reward_terms --checkpoint runs/expo-occant runs/expo-occant-stay-prior ...
 
-Plays each camera (with the occant planner, or ``--navigation fbe``) on the first
-``--num-episodes`` episodes of a shipped 3-ON set (default houseexpo val) for one seed and
-splits every step's camera reward into the heuristic term ``alpha (a_before - a_after)`` (the
-angle to the target point fixed before the step, ``jaxcam.rewards.camera_reward``), the area
-term ``beta (c - c_prev)`` and the turn penalty. Reported per camera: the per-episode sums of each
-term, and the mean immediate heuristic term on the steps where the motor moved and where it
-did not. (The tables committed before the reward was fixed were made with the old, telescoping
-form, whose episode sum is ``alpha (s_0 - s_T)`` for every camera.)
+Plays each camera (with the occant planner, or ``--navigation fbe``; with the first checkpoint's planner
+settings when one is given) on the first ``--num-episodes`` episodes of a shipped 3-ON set (default
+houseexpo val) for one seed and splits every step's camera reward into the heuristic term ``alpha (a_before
+- a_after)`` (the angle to the target point fixed before the step, ``jaxcam.rewards.camera_reward``), the
+area term ``beta (c - c_prev)`` and the turn penalty. Reported per camera: the per-episode sums of each
+term, and the mean immediate heuristic term on the steps where the motor moved and where it did not. (The
+tables committed before the reward was fixed were made with the old, telescoping form, whose episode sum is
+``alpha (s_0 - s_T)`` for every camera.)
 A second table gives each camera's action given the body's upcoming action: camera actions are
 in the world frame (paper Sec. 3.4), so a camera that stays locked to the body turns with it (LEFT on
 LEFT), and one that ignores the body's action pays the turn penalty whenever the body turns;
@@ -33,7 +33,7 @@ import numpy as np
 
 from jaxcam import episodes as episode_module
 from jaxcam import kinematics
-from jaxcam.agents import Agent, create, rule_camera
+from jaxcam.agents import Agent, create, load_agent, rule_camera
 from jaxcam.agents.learned import load_camera_policy
 from jaxcam.config import WorldConfig
 from jaxcam.evaluate import episode_set_for
@@ -163,7 +163,13 @@ def main(argv=None) -> int:
     episode_set = episode_module.subset(episode_set, arguments.num_episodes)
     agent = Agent.parse(f"{arguments.navigation}+fixed")
     scenario = ScenarioConfig(family=arguments.family, split=arguments.split, num_goals=3)
-    wrapped, params = create(agent, scenario, episode_set=episode_set)
+    # The planner the first checkpoint trained with (its masks and stride), so its camera plays as it learned.
+    try:
+        planner = load_agent(arguments.checkpoint[0]).planner if arguments.checkpoint else None
+    except (ValueError, OSError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    wrapped, params = create(agent, scenario, episode_set=episode_set, planner=planner)
     episode_index = jnp.arange(episode_set.num_episodes, dtype=jnp.int32)
     keys = jax.vmap(lambda index: jax.random.fold_in(jax.random.PRNGKey(arguments.seed), index))(episode_index)
     cameras = {name: (rule_camera(name, wrapped.agent_config, wrapped.config.core.world.heading_step_degrees), None)
@@ -190,7 +196,11 @@ def main(argv=None) -> int:
     if arguments.out:
         out = Path(arguments.out)
         out.parent.mkdir(parents=True, exist_ok=True)
-        header = (f"Camera reward terms (Eq. 1: alpha = 10, beta = 1, turn penalty 1), {arguments.navigation} planner, "
+        planning = wrapped.agent_config
+        planner_note = (f" ({planning.planner} masks, planning stride {planning.planning_stride})"
+                        if arguments.checkpoint else "")
+        header = (f"Camera reward terms (Eq. 1: alpha = 10, beta = 1, turn penalty 1), {arguments.navigation} planner"
+                  f"{planner_note}, "
                   f"{arguments.family}/{arguments.split}, first {episode_set.num_episodes} episodes of the 3-ON set, "
                   f"seed {arguments.seed}, {arguments.steps} steps. Per-episode sums, and per-step means on the "
                   f"steps the camera motor moved / stayed still.\n\nCommand: `{command}`\n\n")

@@ -165,3 +165,34 @@ def test_step_cost_scores_both_planners_on_the_same_episodes(tmp_path):
                                                                ("occant+fixed", "incremental:2")]
     assert all(row["found_rule"] == "agent" for row in rows) and rows[1]["spl_change"] is not None
     assert "| occant+fixed | incremental:2 |" in out.with_suffix(".md").read_text()
+
+
+def _preset_summary(agent, **metrics):
+    row = {"agent": agent, "num_goals": 3, "num_episodes": 2, "episode_set": "abc", "num_steps": 500,
+           "device": "cpu", "found_rule": "agent"}
+    for name in ("camera_return", "spl", "success", "motor_use"):
+        row[name], row[f"{name}_std"] = metrics.get(name, 0.0), 0.0
+    return row
+
+
+def test_cpu_preset_rows_are_means_over_training_seeds_and_judged_against_fixed():
+    from experiments import cpu_preset
+
+    fixed = _preset_summary("occant+fixed", camera_return=600.0, spl=70.0)
+    seeds = [dict(_preset_summary(f"occant+expo (r/seed-{seed})", camera_return=value, spl=spl), run="r",
+                  training_seed=f"seed-{seed}") for seed, value, spl in ((0, 700.0, 60.0), (1, 500.0, 80.0))]
+    row = cpu_preset.run_row("r", seeds)
+    assert row["camera_return"] == 600.0 and row["camera_return_std"] == 100.0 and row["spl"] == 70.0
+    assert cpu_preset.verdict(row, fixed) == "not held"  # equal is not above
+    assert cpu_preset.verdict({**row, "spl": 71.0}, fixed) == "held in SPL only"
+    assert cpu_preset.verdict({**row, "spl": 71.0, "camera_return": 601.0}, fixed) == "held"
+    table = cpu_preset.markdown([fixed], {"r": seeds}, [0], [0, 1], "python -m experiments.cpu_preset --runs r")
+    assert "| **EXPO (r, 2 training seeds)** | 600.0 ± 100.0 | 70.0 ± 10.0 |" in table
+    assert "| r/seed-1 | 500.0 ± 0.0 | 80.0 ± 0.0 |" in table
+
+
+def test_cpu_preset_refuses_a_run_without_a_policy(tmp_path, capsys):
+    from experiments import cpu_preset
+
+    assert cpu_preset.main(["--runs", str(tmp_path), "--out", str(tmp_path / "table")]) == 2
+    assert "holds no trained policy" in capsys.readouterr().err

@@ -12,6 +12,7 @@
 - ``signals``: Ctrl-C and SIGTERM stop a run alike, held while the records and the checkpoint are written;
 - ``evaluation``: the periodic val evaluation, the final test evaluations, the mean over training seeds;
 - ``loop``: ``train``, the chunk loop and its records, the stop on non-finite weights, resume and finish;
+- ``presets``: the named configs of ``--preset NAME`` (``cpu``: 3 seeds on two CPU cores in 30 minutes);
 - ``cli``: ``main``, the options, the exit statuses and the one-line errors.
 
 Each module imports only modules above it in this list.

@@ -9,6 +9,7 @@ checkpoint is saved and a line says so.
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 import tyro
@@ -16,6 +17,7 @@ import tyro
 from jaxcam import compilation_cache
 from jaxcam.training.config import TrainConfig
 from jaxcam.training.loop import train
+from jaxcam.training.presets import PRESETS, preset
 from jaxcam.training.run_directory import TrainingFailed
 from jaxcam.training.signals import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated
 
@@ -25,17 +27,35 @@ EXIT_FAILED = 1
 DESCRIPTION = ("python -m jaxcam.train: train the EXPO camera policy with PPO on top of a planner, or an end-to-end "
                "agent. Compiled programs are kept in JAX's persistent compilation cache, so a second run of the "
                "same shapes starts at once: --compilation-cache DIR (default $JAXCAM_COMPILATION_CACHE or "
-               "~/.cache/jaxcam/xla), --no-compilation-cache to compile afresh.")
+               "~/.cache/jaxcam/xla), --no-compilation-cache to compile afresh. --preset NAME starts from a named "
+               f"config ({', '.join(sorted(PRESETS))}; jaxcam.training.presets) whose fields the other options "
+               "change: --preset cpu trains 3 seeds on two CPU cores in under 30 minutes.")
+
+
+def split_preset(arguments: list[str]) -> tuple[str | None, list[str]]:
+    """(the name after --preset, or None; the other arguments). --help lists the preset's values as defaults."""
+    parser = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    parser.add_argument("--preset", default=None)
+    known, rest = parser.parse_known_args(arguments)
+    return known.preset, rest
 
 
 def parse_arguments(argv=None) -> TrainConfig:
+    """The TrainConfig of the command line: the defaults, or those of --preset NAME, changed by the options.
+    ValueError for an unknown preset."""
     _, rest = compilation_cache.split_arguments(argv)
-    return tyro.cli(TrainConfig, args=rest, prog="python -m jaxcam.train", description=DESCRIPTION)
+    name, rest = split_preset(rest)
+    default = TrainConfig() if name is None else preset(name)
+    return tyro.cli(TrainConfig, default=default, args=rest, prog="python -m jaxcam.train", description=DESCRIPTION)
 
 
 def main(argv=None) -> int:
     cache, _ = compilation_cache.split_arguments(argv)
-    config = parse_arguments(argv)  # tyro prints the usage line and exits 2 on unknown options
+    try:
+        config = parse_arguments(argv)  # tyro prints the usage line and exits 2 on unknown options
+    except ValueError as error:  # an unknown --preset
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USER_ERROR
     compilation_cache.enable_from_arguments(cache)
     try:
         config.validate()
