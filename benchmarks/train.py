@@ -166,11 +166,17 @@ def main(argv=None):
                 for num_buckets in arguments.num_buckets:
                     reference_rate = None
                     for planner, stride in planners:
-                        config = training_config(arguments, num_envs, 1, planner=planner, planning_stride=stride,
-                                                 num_buckets=num_buckets, **shape)
-                        rate, _ = bench(writer, config, arguments.updates_per_chunk, arguments.repeats, None, unroll,
-                                        reference_rate=reference_rate, network_rates=network_rates)
-                        reference_rate = rate if reference_rate is None else reference_rate
+                        one_seed_seconds = None  # the update of one seed, the reference of seed_cost
+                        for num_seeds in sorted(set(arguments.num_seeds)):
+                            config = training_config(arguments, num_envs, 1, planner=planner, planning_stride=stride,
+                                                     num_buckets=num_buckets, num_seeds=num_seeds, **shape)
+                            rate, seconds = bench(writer, config, arguments.updates_per_chunk, arguments.repeats, None,
+                                                  unroll, one_seed_seconds if num_seeds > 1 else None,
+                                                  reference_rate=reference_rate if num_seeds == 1 else None,
+                                                  network_rates=network_rates)
+                            if num_seeds == 1:
+                                one_seed_seconds = seconds
+                                reference_rate = rate if reference_rate is None else reference_rate
                 continue
             per_device = num_envs
             single_device_rate = None

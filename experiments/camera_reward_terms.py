@@ -180,7 +180,10 @@ def main(argv=None) -> int:
         except (ValueError, OSError) as error:
             print(f"error: {error}", file=sys.stderr)
             return 2
-        cameras[f"expo ({Path(run_dir).name})"] = (camera, None)
+        # A seed of a several-seed run is named with its run (RUN/seed-<s>).
+        name = Path(run_dir).name
+        label = f"{Path(run_dir).parent.name}/{name}" if name.startswith("seed-") else name
+        cameras[f"expo ({label})"] = (camera, None)
     rows = {}
     for name, (camera, camera_params) in cameras.items():
         records = rollout_terms(wrapped, params, camera, camera.params if camera_params is None else camera_params,

@@ -39,6 +39,8 @@ from jaxcam.agents import AgentPolicy, load_agent
 from jaxcam.episodes import subset
 from jaxcam.evaluate import Evaluator, episode_set_for, found_rule_note
 from jaxcam.scenario import ScenarioConfig
+from jaxcam.training import TrainConfig, saved_train_fields
+from jaxcam.training.presets import shortest_command
 
 METRICS = ("camera_return", "spl", "success", "motor_use")
 LABELS = {"camera_return": "camera return", "spl": "SPL", "success": "success", "motor_use": "motor use"}
@@ -67,6 +69,16 @@ def evaluate_run(run: Path, scenario: ScenarioConfig, episode_set, seeds, num_bu
     return summaries
 
 
+def run_command(run: Path) -> str:
+    """The command that trained ``run`` (from its config.json; ``--preset cpu`` and what differs from it)."""
+    fields = saved_train_fields(json.loads((run / "config.json").read_text()))
+    values = {name: tuple(value) if isinstance(value, list) else value for name, value in fields.items()}
+    try:
+        return shortest_command(TrainConfig.flat(**values))
+    except TypeError:  # a field this version does not know
+        return f"see {run}/config.json"
+
+
 def run_row(run: str, seed_rows: list[dict]) -> dict:
     """Mean and std over the training seeds of each seed's mean over its evaluation seeds."""
     row = {"agent": f"EXPO ({run}, {len(seed_rows)} training seeds)", "run": run, "training_seeds": len(seed_rows)}
@@ -84,7 +96,8 @@ def verdict(row: dict, fixed: dict) -> str:
     return "not held" if not above else f"held in {LABELS[above[0]]} only"
 
 
-def markdown(rules: list[dict], runs: dict[str, list[dict]], rule_seeds, seeds, command: str) -> str:
+def markdown(rules: list[dict], runs: dict[str, list[dict]], rule_seeds, seeds, command: str,
+             commands: dict[str, str] | None = None) -> str:
     first = rules[0]
     lines = [f"houseexpo/test, {first['num_goals']}-ON, the first {first['num_episodes']} episodes (set "
              f"{first['episode_set']}), {first['num_steps']} steps, occant planner as the runs trained it; learned "
@@ -102,6 +115,8 @@ def markdown(rules: list[dict], runs: dict[str, list[dict]], rule_seeds, seeds, 
     for run, seed_rows in runs.items():
         row = run_row(run, seed_rows)
         lines.append(f"| **{row['agent']}** | {cells(row)} | {verdict(row, fixed) if fixed else '-'} |")
+    if commands:
+        lines += ["", "Each run's command:", ""] + [f"- {run}: `{command}`" for run, command in commands.items()]
     lines += ["", "Each training seed (± over its evaluation seeds):", "",
               "| run / seed | camera return | SPL | success | motor use |", "|---|---|---|---|---|"]
     for seed_rows in runs.values():
@@ -200,9 +215,10 @@ def main(argv=None) -> int:
     def save(rules, by_run):
         checkpoint.write_text(out.with_suffix(".json"), json.dumps({"command": command, "results": results}, indent=1))
         if rules:
-            checkpoint.write_text(out.with_suffix(".md"),
-                                  markdown(rules, by_run, arguments.rule_seeds, arguments.seeds, command))
+            checkpoint.write_text(out.with_suffix(".md"), markdown(rules, by_run, arguments.rule_seeds, arguments.seeds,
+                                                                   command, commands))
 
+    commands = {run.name: run_command(run) for run in runs}
     rules = []
     for camera in arguments.cameras:
         name = f"{trained.agent.navigation}+{camera}"
@@ -228,7 +244,7 @@ def main(argv=None) -> int:
         copy_run_files(run, Path(f"{out}_runs") / run.name)
     curves_figure(runs, out.with_suffix(".png"))
     if rules:
-        print(markdown(rules, by_run, arguments.rule_seeds, arguments.seeds, command))
+        print(markdown(rules, by_run, arguments.rule_seeds, arguments.seeds, command, commands))
     print(f"written to {out}.json, .png{' and .md' if rules else ''}")
     return 0
 

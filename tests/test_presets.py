@@ -18,12 +18,16 @@ CPU = preset("cpu")
 def test_the_cpu_preset_keeps_the_authors_reward_and_ppo_rules():
     assert CPU.agent == "occant+expo" and CPU.family == "houseexpo" and CPU.split == "train"
     assert CPU.num_seeds == 3 and CPU.reward_scales() == {}  # paper Eq. 1, no ablation
-    # Only the sizes differ from the authors' PPO: envs, rollout length, frames.
-    sizes = {"num_envs", "num_steps", "total_frames"}
+    # Only the sizes and the learning rate differ from the authors' PPO.
     authors = PPOConfig()
     changed = {field.name for field in dataclasses.fields(PPOConfig)
                if getattr(CPU.ppo, field.name) != getattr(authors, field.name)}
-    assert changed == sizes
+    assert changed == {"num_envs", "num_steps", "total_frames", "learning_rate"}
+    # The authors' settings are two options away.
+    authors_run = cli.parse_arguments(["--preset", "cpu", "--learning-rate", "2.5e-4", "--initial-stay-probability",
+                                       "None"])
+    assert authors_run.ppo.learning_rate == authors.learning_rate
+    assert authors_run.network.initial_stay_probability is None
     # The network keeps the authors' inputs and layout; only its widths shrink.
     network, full = CPU.network, ExpoConfig()
     assert (network.use_map, network.use_heuristic, network.use_navigation_action) == (True, True, True)
@@ -48,16 +52,31 @@ def test_an_unknown_preset_is_one_line_and_exit_2(capsys):
 
 
 def test_the_cpu_preset_trains_a_few_updates_on_a_tiny_bank(tmp_path):
-    """The preset's network, planner, buckets, seeds and PPO rules, on 3 houseexpo scenes for 2 updates of
-    4 envs x 8 steps (its sizes shrunk, nothing else)."""
+    """The preset's network, planner, seeds and PPO rules, on 3 houseexpo scenes for 2 updates of 4 envs x 8
+    steps: its sizes shrunk, and one bucket (each bucket compiles an env step of its own, 3x this test's
+    compile; training on buckets is tested in test_buckets.py)."""
     config = CPU.replace(num_scenes=3, num_train_episodes=6, num_envs=4, num_steps=8, total_frames=64,
-                         log_every=32, checkpoint_every=64, final_eval=False, progress=False, out=str(tmp_path))
+                         log_every=32, checkpoint_every=64, final_eval=False, progress=False, out=str(tmp_path),
+                         num_buckets=1)
     summary = train(config)
     assert summary["frames"] == 64
     saved = json.loads((tmp_path / "config.json").read_text())["train"]
     assert saved["agents"]["planner"] == "incremental" and saved["agents"]["planning_stride"] == 2
-    assert saved["network"]["hidden_size"] == CPU.network.hidden_size and saved["num_buckets"] == 3
+    assert saved["network"] == json.loads(json.dumps(dataclasses.asdict(CPU.network)))
+    assert saved["ppo"]["learning_rate"] == CPU.ppo.learning_rate and saved["num_seeds"] == 3
     for seed in CPU.seeds:
         records = [json.loads(line) for line in (tmp_path / f"seed-{seed}" / "metrics.jsonl").read_text().splitlines()]
         assert [record["update"] for record in records] == [1, 2]
         assert all(np.isfinite(record[name]) for record in records for name in ("total_loss", "entropy"))
+
+
+def test_the_command_of_a_config_trains_that_config():
+    from jaxcam.training.config import command_line
+    from jaxcam.training.presets import shortest_command
+
+    changed = CPU.replace(learning_rate=1e-3, use_map=False, num_envs=8, out="runs/x")
+    assert shortest_command(changed) == ("python -m jaxcam.train --preset cpu --out runs/x --num-envs 8 "
+                                         "--learning-rate 0.001 --no-map-input")
+    for config in (changed, TrainConfig().replace(agent="fbe+expo", final_eval_seeds=(0, 1), no_turn_penalty=True)):
+        for command in (command_line(config), shortest_command(config)):
+            assert cli.parse_arguments(command.split()[3:]) == config

@@ -1,7 +1,9 @@
 """The training stack behind ``python -m jaxcam.train``, one job per module.
 
 - ``config``: ``TrainConfig`` (it nests the PPO, network, agent and end-to-end configs; the options
-  stay flat), its validation, and reading the ``config.json`` of older runs (``saved_train_fields``);
+  stay flat), its validation, reading the ``config.json`` of older runs (``saved_train_fields``), and the
+  command line that trains a config (``command_line``);
+- ``presets``: the named configs of ``--preset NAME`` (``cpu``: 3 seeds on two CPU cores in 30 minutes);
 - ``setup``: what a config builds, cached per process: the env, the network, the ``ppo.Trainer``, the
   compiled chunk of updates (``build``, ``chunk_runner``) and the first runner state, seed axis first;
 - ``lock``: one training process per run directory (``flock``; a dead holder's lock is taken over);
@@ -12,7 +14,6 @@
 - ``signals``: Ctrl-C and SIGTERM stop a run alike, held while the records and the checkpoint are written;
 - ``evaluation``: the periodic val evaluation, the final test evaluations, the mean over training seeds;
 - ``loop``: ``train``, the chunk loop and its records, the stop on non-finite weights, resume and finish;
-- ``presets``: the named configs of ``--preset NAME`` (``cpu``: 3 seeds on two CPU cores in 30 minutes);
 - ``cli``: ``main``, the options, the exit statuses and the one-line errors.
 
 Each module imports only modules above it in this list.

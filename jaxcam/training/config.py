@@ -290,6 +290,31 @@ LEGACY_VALUES = {"training_step_budget": 500, "found_rule": "oracle", "clip_deca
                  "depth_noise": 0.0, "pose_noise": 0.0, "planner": "exact", "planning_stride": 1}
 
 
+# Fields whose option is not their name (jaxcam.agents.networks.ExpoConfig's input switches).
+_OPTION_NAMES = {"use_map": "map_input", "use_heuristic": "heuristic_input",
+                 "use_navigation_action": "navigation_action_input"}
+
+
+def command_line(config: TrainConfig, base: TrainConfig | None = None, prefix: str = "python -m jaxcam.train") -> str:
+    """The command that trains ``config``: ``prefix`` and an option for every flat field that differs from
+    ``base`` (default: TrainConfig's defaults; a preset's config after ``--preset NAME`` in ``prefix``).
+    ``parse_arguments`` of its options gives ``config`` back."""
+    fields = flat_fields(dataclasses.asdict(config))
+    defaults = flat_fields(dataclasses.asdict(base or TrainConfig()))
+    options = []
+    for name, value in fields.items():
+        if value == defaults[name]:
+            continue
+        option = "--" + _OPTION_NAMES.get(name, name).replace("_", "-")
+        if isinstance(value, bool):
+            options.append(option if value else option.replace("--", "--no-", 1))
+        elif isinstance(value, list | tuple):
+            options.append(" ".join([option, *map(str, value)]))
+        else:
+            options.append(f"{option} {value}")
+    return " ".join([prefix, *options])
+
+
 def _defaults(config, present: dict) -> dict:
     """The fields of ``config`` (as JSON would store them) that ``present`` lacks."""
     return {name: value for name, value in json.loads(json.dumps(dataclasses.asdict(config))).items()

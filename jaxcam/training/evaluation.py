@@ -20,6 +20,7 @@ from jaxcam.agents import AgentPolicy
 from jaxcam.agents.learned import policy_of
 from jaxcam.config import WorldConfig
 from jaxcam.training.config import TrainConfig
+from jaxcam.training.presets import shortest_command
 from jaxcam.training.setup import policy_template
 
 
@@ -145,9 +146,8 @@ def write_seed_summary(config: TrainConfig) -> dict:
             summary[f"{name}_per_training_seed"] = values.tolist()
         summary["curves"] = {name: np.mean([row["curves"][name] for row in rows], axis=0).tolist()
                              for name in rows[0]["curves"]}
-        # Rerunning the finished run (its options are in OUT/config.json) rewrites this table from the
-        # seeds' own final tables.
-        command = f"python -m jaxcam.train --out {config.out} --num-seeds {config.num_seeds}"
+        # Rerunning the finished run's command rewrites this table from the seeds' own final tables.
+        command = shortest_command(config)
         table = Path(config.out) / f"final_{family}"
         evaluate.write_results([summary], table, command)
         checkpoint.write_text(table.with_suffix(".md"), table.with_suffix(".md").read_text()
