@@ -67,6 +67,11 @@ def _need(module: str, extra: str) -> None:
         raise Skipped(f"{module} is not installed (pip install -e \".[{extra}]\")") from error
 
 
+# Tables whose JSON holds evaluation summaries but whose markdown and picture another script draws (its own
+# command rebuilds them): re-rendering them as evaluation tables would overwrite both.
+OWN_RENDERERS = ("python -m experiments.cpu_preset",)
+
+
 def evaluation_tables(results: Path) -> list[Path]:
     """The ``.json`` files of ``experiments/results`` written by ``jaxcam.evaluate.write_results``."""
     found = []
@@ -76,7 +81,9 @@ def evaluation_tables(results: Path) -> list[Path]:
         except (OSError, ValueError):
             continue
         rows = data.get("results") if isinstance(data, dict) else None
-        if "command" in data and rows and all(isinstance(r, dict) and "agent" in r and "curves" in r for r in rows):
+        if not rows or "command" not in data or str(data["command"]).startswith(OWN_RENDERERS):
+            continue
+        if all(isinstance(r, dict) and "agent" in r and "curves" in r for r in rows):
             found.append(path)
     return found
 
