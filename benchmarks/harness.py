@@ -15,6 +15,7 @@ import json
 import os
 import platform
 import shlex
+import signal
 import subprocess
 import sys
 import time
@@ -106,11 +107,17 @@ def device_memory_bytes() -> int | None:
     return int(stats.get("peak_bytes_in_use", stats.get("bytes_in_use", 0)))
 
 
+def _interrupt(signal_number, frame):
+    raise KeyboardInterrupt
+
+
 @contextlib.contextmanager
 def keeping_rows(writer: ResultWriter):
     """Ends the measuring early, keeping the rows so far, when the run is interrupted (a stage's
-    time limit in experiments/gpu_session.sh sends SIGINT) or a size does not fit in device
+    time limit in experiments/gpu_session.sh sends SIGINT; a plain ``timeout`` sends SIGTERM, taken
+    here the same way: one H100 call lost its rows to it) or a size does not fit in device
     memory; the caller writes them after the ``with``."""
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         yield
     except KeyboardInterrupt:
@@ -120,6 +127,8 @@ def keeping_rows(writer: ResultWriter):
             raise
         print(f"out of device memory ({str(error).splitlines()[0][:200]}): keeping the {len(writer.records)} rows "
               "measured; the larger sizes were not run", flush=True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 class ResultWriter:

@@ -1,0 +1,20 @@
+"""The benchmark harness keeps the rows measured when a time limit stops the run."""
+
+import os
+import signal
+
+import pytest
+
+from benchmarks.harness import ResultWriter, keeping_rows
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGTERM, signal.SIGINT])
+def test_keeping_rows_survives_the_time_limits_signal(signal_number):
+    writer = ResultWriter("harness_test", ["variant", "steps_per_second"])
+    before = signal.getsignal(signal.SIGTERM)
+    with keeping_rows(writer):
+        writer.add(variant="first", steps_per_second=1.0)
+        os.kill(os.getpid(), signal_number)  # what `timeout` (TERM) or a stage's limit (INT) sends
+        writer.add(variant="never measured", steps_per_second=2.0)
+    assert [record["variant"] for record in writer.records] == ["first"]
+    assert signal.getsignal(signal.SIGTERM) is before
