@@ -9,7 +9,8 @@ The anytime planner (``jaxcam.agents.planners``) runs one wavefront relaxation r
 whole built map every step; on HouseExpo's training bank (387x461 cells padded) that round is
 what a camera-training rollout waits for. One row per number of envs: the wall time of a
 jitted, vmapped ``plan`` call on the states just after reset (the round's cost does not depend
-on the map's content). The round is ``geodesic.relax_cells``' sweep, ~2 (H + W) sequential row
+on the map's content), its bytes by XLA's analysis and by ``benchmarks.traffic`` (the planner's
+state updated in place). The round is ``geodesic.relax_cells``' sweep, ~2 (H + W) sequential row
 updates, in the layout ``geodesic.sweep_layout`` picks for the backend (the variant column
 names its rows per loop iteration). Rows before 2026-12-16 also compared other unrolls and the
 log-depth "lines" round, since removed (the sweep in 8-row blocks won on the H100). Appends to
@@ -26,6 +27,7 @@ import jax.numpy as jnp
 
 from benchmarks.env import parse_planner
 from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
+from benchmarks.traffic import compiled_traffic
 from jaxcam import geodesic
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.agents.planners import MAPPER_OF
@@ -33,7 +35,7 @@ from jaxcam.config import AgentConfig
 from jaxcam.registry import make
 
 COLUMNS = ["benchmark", "variant", "num_envs", "grid", "steps_per_second", "us_per_env_step", "ms_per_call",
-           "compile_seconds", "bytes_per_env_step", "device_memory_mb"]
+           "compile_seconds", "bytes_per_env_step", "traffic_per_env_step", "device_memory_mb"]
 
 
 # The column-sweep and diagonal-cost choices of ``geodesic.SweepLayout``, on the backend's batch layout and
@@ -58,6 +60,8 @@ def bench(writer, navigation: str, env, params, num_envs: int, agent_config: Age
     step = jax.jit(jax.vmap(one_env))
     compile_seconds, seconds = time_compiled(step, (state.planner, state.env))
     bytes_per_call = bytes_accessed(step, (state.planner, state.env))
+    # The planner's state updated in place, as in a rollout's scan (benchmarks.traffic).
+    traffic = compiled_traffic(jax.jit(jax.vmap(one_env), donate_argnums=(0,)), (state.planner, state.env))
     rate = num_envs / seconds
     memory = device_memory_bytes()
     variant = (f"{navigation} {geodesic.sweep_layout().label()}, {agent_config.planner} planner, planning stride "
@@ -65,6 +69,7 @@ def bench(writer, navigation: str, env, params, num_envs: int, agent_config: Age
     writer.add(benchmark="plan_step", variant=variant, num_envs=num_envs, grid=grid, steps_per_second=rate,
                us_per_env_step=1e6 / rate, ms_per_call=1e3 * seconds, compile_seconds=compile_seconds,
                bytes_per_env_step=None if bytes_per_call is None else bytes_per_call / num_envs,
+               traffic_per_env_step=traffic.total / num_envs,
                device_memory_mb=None if memory is None else memory / 2**20)
     return rate
 
