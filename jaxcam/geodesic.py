@@ -74,20 +74,29 @@ def _until_converged(relax_round, start: jax.Array) -> jax.Array:
     return value
 
 
-def _diagonal_costs(free: jax.Array) -> dict:
-    """Per diagonal direction, the step cost (cells) into each cell: sqrt(2) or +inf.
+# Bits of a cell in the packed step grid (``_step_bits``): the cell is free, and per diagonal direction
+# of ``_DIAGONALS`` the diagonal step into the cell from that neighbour is open.
+_FREE_BIT = 1
+_DIAGONAL_BITS = {direction: 2 << index for index, direction in enumerate(_DIAGONALS)}
 
-    Entry ``[i, j]`` of direction ``(a, b)`` is the cost of stepping from ``(i + a, j + b)`` to
-    ``(i, j)``; it is finite only when the two orthogonal cells ``(i + a, j)`` and ``(i, j + b)``
-    are free (no corner cutting). Whether the two end cells are free is handled by the
-    distances themselves (+inf on every non-free cell).
+
+def _step_bits(free: jax.Array) -> jax.Array:
+    """What the sweeps read of ``free``, one byte per cell, uint8[H, W]: ``_FREE_BIT`` and, per
+    diagonal direction ``(a, b)``, ``_DIAGONAL_BITS[(a, b)]`` when the step from ``(i + a, j + b)``
+    to ``(i, j)`` cuts no corner (both orthogonal cells ``(i + a, j)`` and ``(i, j + b)`` free).
+    Whether the step's start is free is handled by the distances themselves (+inf on every
+    non-free cell).
+
+    One byte replaces the free mask and two float32 step costs per sweep that an earlier form
+    read: a sweep round moved 248 bytes per cell then (CPU, 196 x 232 planning grid, 64 envs,
+    ``benchmarks.traffic``), docs/design/geodesic.md has the figures after.
     """
     padded = _pad_grid(free, 1, False)
-    costs = {}
-    for row_offset, col_offset in _DIAGONALS:
+    bits = free.astype(jnp.uint8) * jnp.uint8(_FREE_BIT)
+    for (row_offset, col_offset), bit in _DIAGONAL_BITS.items():
         allowed = _neighbour(padded, row_offset, 0, free.shape) & _neighbour(padded, 0, col_offset, free.shape)
-        costs[(row_offset, col_offset)] = jnp.where(allowed, jnp.float32(SQRT2), jnp.float32(INF))
-    return costs
+        bits = bits | jnp.where(allowed, jnp.uint8(bit), jnp.uint8(0))
+    return bits
 
 
 # The four sweeps of a round, (axis, reverse): down, up, right, left. Per sweep, the (row, col)
@@ -102,16 +111,17 @@ def _line(array: jax.Array, index, axis: int) -> jax.Array:
     return lax.index_in_dim(array, index, axis, keepdims=False)
 
 
-def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, costs=None):
+def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, bits=None, original_axis=None):
     """One Gauss-Seidel pass over the lines of ``axis`` (0: rows, 1: columns) in order: each
     line takes the already updated previous line's three neighbours (straight: 1 cell; the two
     diagonals: sqrt(2) cells, allowed only when both orthogonal cells beside the step are free).
     Vectorised along the line; sequential over lines.
 
-    ``costs``: the (low, high) diagonal step costs of this sweep (``_diagonal_costs``, in the
-    grid's orientation), read from memory; None derives them line by line from ``free``'s
-    window (the previous line's cell and the current line's neighbour), which moves 8 bytes
-    less per cell and pass but computes more (``SweepLayout.precomputed_costs``).
+    ``bits``: the packed step grid (``_step_bits``, in the sweep's orientation), read from memory
+    in place of ``free`` (None then); None derives the diagonal steps line by line from ``free``'s
+    window (the previous line's cell and the current line's neighbour), which computes more
+    (``SweepLayout.precomputed_costs``). ``original_axis``: the axis the sweep runs along in the
+    grid's own orientation, when ``distance`` is a transposed copy (which diagonal bits it reads).
 
     A fori_loop updating the carried grid in place, not a scan stacking lines: under vmap the
     scan version copied the whole batch of grids on every line (measured 2-3x slower).
@@ -133,16 +143,23 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, c
     # Positions in a block of lines_per_block + 1 lines: the previous line first, then the lines in sweep order.
     order = list(range(lines_per_block, -1, -1)) if reverse else list(range(lines_per_block + 1))
 
-    def relax_line(previous, current, current_free, low, high):
-        from_low = jnp.concatenate([padding, previous[:-1]]) + low
-        from_high = jnp.concatenate([previous[1:], padding]) + high
+    sweep = (axis if original_axis is None else original_axis, reverse)
+    low_bit, high_bit = (_DIAGONAL_BITS[direction] for direction in _SWEEP_DIAGONALS[sweep])
+
+    def relax_line(previous, current, current_free, low_open, high_open):
+        diagonal = previous + jnp.float32(SQRT2)
+        from_low = jnp.where(low_open, jnp.concatenate([padding, diagonal[:-1]]), INF)
+        from_high = jnp.where(high_open, jnp.concatenate([diagonal[1:], padding]), INF)
         best = jnp.minimum(jnp.minimum(current, previous + 1.0), jnp.minimum(from_low, from_high))
         return jnp.where(current_free, best, INF)
 
-    def line_costs(previous_free, current_free):
+    def derived_steps(previous_free, current_free):
         low_open = previous_free & jnp.concatenate([closed, current_free[:-1]])
         high_open = previous_free & jnp.concatenate([current_free[1:], closed])
-        return jnp.where(low_open, jnp.float32(SQRT2), INF), jnp.where(high_open, jnp.float32(SQRT2), INF)
+        return current_free, low_open, high_open
+
+    def read_steps(line_bits):
+        return tuple((line_bits & jnp.uint8(bit)) != 0 for bit in (_FREE_BIT, low_bit, high_bit))
 
     def step(block, grid):
         first_count = jnp.minimum(1 + block * lines_per_block, length - lines_per_block)
@@ -151,17 +168,16 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, c
         def window(array):
             return lax.dynamic_slice_in_dim(array, first, lines_per_block + 1, axis)
 
-        values, free_lines = window(grid), window(free)
-        cost_lines = None if costs is None else [window(cost) for cost in costs]
+        values = window(grid)
+        step_lines = window(free if bits is None else bits)
         new_lines = {order[0]: _line(values, order[0], axis)}
         previous = new_lines[order[0]]
         for before, position in zip(order[:-1], order[1:], strict=True):
-            current_free = _line(free_lines, position, axis)
-            if cost_lines is None:
-                low, high = line_costs(_line(free_lines, before, axis), current_free)
+            if bits is None:
+                steps = derived_steps(_line(step_lines, before, axis), _line(step_lines, position, axis))
             else:
-                low, high = (_line(cost, position, axis) for cost in cost_lines)
-            previous = relax_line(previous, _line(values, position, axis), current_free, low, high)
+                steps = read_steps(_line(step_lines, position, axis))
+            previous = relax_line(previous, _line(values, position, axis), *steps)
             new_lines[position] = previous
         block_values = jnp.stack([new_lines[position] for position in range(lines_per_block + 1)], axis=axis)
         return lax.dynamic_update_slice_in_dim(grid, block_values, first, axis)
@@ -171,16 +187,14 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, c
 
 def _sweep_grids(free: jax.Array, layout: SweepLayout) -> dict:
     """What the sweeps of a round read besides the distances, made once per call: per sweep
-    its free grid and diagonal costs (None: derived line by line), in the orientation it runs
-    in (the column sweeps on a transposed copy with ``layout.transposed_columns``)."""
-    costs = _diagonal_costs(free) if layout.precomputed_costs else None
+    ``(free, bits)``, its free grid or its packed step grid (``_step_bits``, with
+    ``layout.precomputed_costs``; free is None then), in the orientation it runs in (the column
+    sweeps on a transposed copy with ``layout.transposed_columns``)."""
+    steps = _step_bits(free) if layout.precomputed_costs else free
     grids = {}
     for axis, reverse in _SWEEPS:
-        transposed = axis == 1 and layout.transposed_columns
-        orient = (lambda array: jnp.swapaxes(array, 0, 1)) if transposed else (lambda array: array)
-        sweep_costs = None if costs is None else tuple(orient(costs[offset])
-                                                       for offset in _SWEEP_DIAGONALS[(axis, reverse)])
-        grids[(axis, reverse)] = (orient(free), sweep_costs)
+        oriented = jnp.swapaxes(steps, 0, 1) if axis == 1 and layout.transposed_columns else steps
+        grids[(axis, reverse)] = (None, oriented) if layout.precomputed_costs else (oriented, None)
     return grids
 
 
@@ -188,13 +202,13 @@ def _sweep_round(distance, grids: dict, layout: SweepLayout):
     """Down, up, right, left: any path whose steps all advance along one of those directions
     (the free-space geodesics of every octant) is found by one round. ``grids``: ``_sweep_grids``."""
     for axis, reverse in _SWEEPS:
-        free, costs = grids[(axis, reverse)]
+        free, bits = grids[(axis, reverse)]
         if axis == 1 and layout.transposed_columns:
             distance = jnp.swapaxes(distance, 0, 1)
-            distance = _sweep(distance, free, 0, reverse, layout.rows_per_iteration, costs)
+            distance = _sweep(distance, free, 0, reverse, layout.rows_per_iteration, bits, original_axis=1)
             distance = jnp.swapaxes(distance, 0, 1)
         else:
-            distance = _sweep(distance, free, axis, reverse, layout.rows_per_iteration, costs)
+            distance = _sweep(distance, free, axis, reverse, layout.rows_per_iteration, bits)
     return distance
 
 
