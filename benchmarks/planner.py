@@ -39,8 +39,8 @@ COLUMNS = ["benchmark", "variant", "num_envs", "grid", "steps_per_second", "us_p
 
 
 # The column-sweep and diagonal-cost choices of ``geodesic.SweepLayout``, on the backend's batch layout and
-# rows per iteration: "transposed" sweeps the columns on a transposed copy, "costs" reads precomputed
-# diagonal costs (the other way derives them per line from the free grid).
+# rows per iteration: "transposed" sweeps the columns on a transposed copy, "costs" reads the precomputed packed step
+# grid (the other way derives the diagonal steps per line from the free grid).
 LAYOUT_VARIANTS = {
     "transposed+costs": dict(transposed_columns=True, precomputed_costs=True),
     "transposed": dict(transposed_columns=True, precomputed_costs=False),

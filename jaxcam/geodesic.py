@@ -215,7 +215,7 @@ def _sweep_round(distance, grids: dict, layout: SweepLayout):
 def _distance_cells_sweep(free: jax.Array, sources: jax.Array) -> jax.Array:
     """Directional sweeps (fast sweeping) until a whole round changes nothing.
 
-    The converged field runs its rounds on transposed copies with precomputed costs, one line
+    The converged field runs its rounds on transposed copies with the precomputed step grid, one line
     per loop iteration, whatever the backend's ``relax_cells`` layout: the copies are made once
     for all its rounds (CPU, 16 random 392 x 464 grids: 647 ms against 930 ms in place and 1.83 s
     with per-line costs)."""
@@ -262,7 +262,7 @@ class SweepLayout:
     batch_minor: bool  # under vmap, run on [H, W, batch] arrays (_batch_minor) instead of vmap's batch-major ones
     rows_per_iteration: int  # rows of a ``relax_cells`` sweep updated per loop iteration, as one block
     transposed_columns: bool  # sweep the columns as the rows of a transposed copy (else along axis 1 in place)
-    precomputed_costs: bool  # read the diagonal step costs from grids made once per call (else derive them per line)
+    precomputed_costs: bool  # read the packed step grid made once per call (_step_bits; else derive the steps per line)
 
     def label(self) -> str:
         """How benchmark rows name it."""
