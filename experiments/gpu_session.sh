@@ -2,7 +2,7 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
-#     stepcost benchbuckettrain bucketcurve tables large remakes headroom benchseeds benchmjx robustness train benche2e
+#     stepcost benchbuckettrain bucketcurve tables large headroom benchseeds benchmjx robustness train benche2e
 #     e2e tableb
 #     (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
@@ -65,27 +65,6 @@ run_stage() {
         --out experiments/results/table3_houseexpo_agent_rule
       stage "${TRANSFER_LIMIT:-110}" python -m experiments.planner_table --family transfer --found-rule agent --resume \
         --out experiments/results/table3_transfer_agent_rule ;;
-    remakes)
-      # Issue 22 item 4: the reduced tables made before the reference's defaults, each with its header's command and
-      # --found-rule agent (written as <name>_agent_rule; the oracle files stay as they are).
-      R=experiments/results
-      stage "${REMAKE_LIMIT:-90}" python -m experiments.planner_table --family transfer --num-episodes 100 --seeds 0 1 \
-        --batch-size 200 --found-rule agent --out $R/table3_transfer_cpu_reduced_agent_rule
-      stage "${REMAKE_LIMIT:-90}" python -m experiments.planner_table --family large --num-episodes 100 --seeds 0 \
-        --batch-size 100 --agents occant+fixed occant+heuristic occant+spin occant+swing occant+random fbe+fixed \
-        fbe+heuristic --found-rule agent --out $R/table3_large_cpu_reduced_agent_rule
-      stage "${REMAKE_LIMIT:-90}" python -m jaxcam.evaluate --agents occant+fixed occant+heuristic occant+swing \
-        occant+spin occant+random --split val --num-episodes 16 --seeds 0 --no-progress --found-rule agent \
-        --out $R/camera_return_houseexpo_val_agent_rule
-      # spin_check without its EXPO row: the checkpoint it played (runs/expo-occant-no-turn-penalty) is not kept.
-      stage "${REMAKE_LIMIT:-90}" python -m jaxcam.evaluate --agents occant+fixed occant+heuristic occant+swing \
-        occant+spin --family houseexpo --split test --num-episodes 100 --seeds 0 --no-progress --found-rule agent \
-        --out $R/spin_check_agent_rule
-      # These two need the mjx extra's wheels in .whl (docs/design/mjx.md).
-      stage "${REMAKE_LIMIT:-90}" python -m experiments.robustness --family large --num-episodes 50 --seeds 0 \
-        --batch-size 50 --resume --found-rule agent --out $R/robustness_large_cpu_reduced_agent_rule
-      stage "${REMAKE_LIMIT:-90}" python -m experiments.robustness --num-episodes 4 --seeds 0 --batch-size 64 --resume \
-        --found-rule agent --out $R/robustness_houseexpo_cpu_reduced_agent_rule ;;
     large)
       # The harder test condition (the large procedural family, docs/design/scenes.md).
       stage "${TABLE_LIMIT:-300}" python -m experiments.planner_table --family large --found-rule agent --resume \
@@ -161,7 +140,7 @@ run_stage() {
         --num-buckets 1 3
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
         --top 25 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, stepcost, benchbuckettrain, bucketcurve, tables, large, remakes, headroom," \
+    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, stepcost, benchbuckettrain, bucketcurve, tables, large, headroom," \
       "benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }
