@@ -27,9 +27,9 @@ What the reference reads over the whole grid and the incremental planner does no
   episode's, so an episode start costs a counter increment, not a pass over the grid (the tag
   wraps after 16,384 episodes of one env; a cell marked that long ago and never touched since
   would count again);
-- the followed field is a window of ``2 FOLLOWING_RADIUS + 1`` planning cells cut out of the build
+- the followed field is a window of ``2 following_radius(stride) + 1`` planning cells cut out of the build
   around the agent when it is swapped in (the follower reads a few cells around the agent; the
-  agent leaves the window only after some 17 forward steps without a swap, and the field then
+  agent leaves the window only after 12-18 forward steps, 3.2 m each way, without a swap, and the field then
   counts as lost, so the next build that reaches the agent is swapped in).
 
 Everything works on ONE environment and is jit- and vmap-able.
@@ -57,8 +57,14 @@ NAVIGABLE, FRONTIER, OPEN = 1, 2, 4
 VISITED, BUMPED = 1, 2
 TAG_SHIFT = 2
 TAG_MODULUS = 1 << 14
-# Planning cells around the agent's kept of a build when it is swapped in (``following``).
-FOLLOWING_RADIUS = 32
+# Map cells around the agent's kept of a build when it is swapped in (``following``): 3.2 m at 0.05 m cells,
+# the same reach at every planning stride.
+FOLLOWING_RADIUS_CELLS = 64
+
+
+def following_radius(stride: int) -> int:
+    """Planning cells each side of the agent's kept of a build when it is swapped in."""
+    return FOLLOWING_RADIUS_CELLS // stride
 
 
 @struct.dataclass
@@ -81,7 +87,7 @@ class IncrementalPlannerState:
 def initial_state(shape, stride: int) -> IncrementalPlannerState:
     """The state before an episode's first step (the step sets it up) for a map of ``shape``."""
     planning = planners.planning_shape(shape, stride)
-    size = 2 * FOLLOWING_RADIUS + 1
+    size = 2 * following_radius(stride) + 1
     zero, no_goal = jnp.zeros((), jnp.int32), jnp.full((), NO_GOAL, jnp.int32)
     return IncrementalPlannerState(
         building=jnp.full(planning, jnp.inf, jnp.float32), following=jnp.full((size, size), jnp.inf, jnp.float32),
@@ -358,8 +364,9 @@ def plan(
     reaches_agent = jnp.isfinite(building[planning_cell[0], planning_cell[1]])
     lost = ~jnp.isfinite(geodesic.lookup_window(following, state.following_origin, planning_cell))
     swap = reaches_agent & (complete | lost)
-    following = jnp.where(swap, geodesic.centred_window(building, planning_cell, FOLLOWING_RADIUS, jnp.inf), following)
-    following_origin = jnp.where(swap, planning_cell - FOLLOWING_RADIUS, state.following_origin).astype(jnp.int32)
+    radius = following_radius(stride)
+    following = jnp.where(swap, geodesic.centred_window(building, planning_cell, radius, jnp.inf), following)
+    following_origin = jnp.where(swap, planning_cell - radius, state.following_origin).astype(jnp.int32)
     following_goal = jnp.where(swap, target_goal, following_goal)
 
     # The follower's cells around the agent, from the window around it.
