@@ -125,26 +125,26 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, b
 
     A fori_loop updating the carried grid in place, not a scan stacking lines: under vmap the
     scan version copied the whole batch of grids on every line (measured 2-3x slower).
-    ``lines_per_block`` lines per loop iteration, as one block: read the block and the line
-    before it, update its lines one after the other, write it back with one update. On a GPU
-    each loop iteration pays a fixed latency that dwarfs a line's work. (``fori_loop(unroll=k)``
-    instead made XLA copy the whole grid inside the loop: 5-6x slower on the CPU.) The last
-    block is moved back to end at the last line; the lines it does again come out the same,
-    since their previous line is final.
+    ``lines_per_block`` lines per loop iteration, as one block: read the block, update its lines
+    one after the other, write them back with one update. On a GPU each loop iteration pays a
+    fixed latency that dwarfs a line's work. (``fori_loop(unroll=k)`` instead made XLA copy the
+    whole grid inside the loop: 5-6x slower on the CPU.) Each block reads the line before it and
+    writes only its own lines; the lines left over after the whole blocks are one smaller block.
+    (Carrying the block's last line to the next iteration instead of reading it back measured
+    3.3x slower on one CPU core: docs/design/geodesic.md.)
     """
     length = distance.shape[axis]
     if length < 2:
         return distance
     lines_per_block = min(lines_per_block, length - 1)
-    blocks = -(-(length - 1) // lines_per_block)
+    full_blocks, tail = divmod(length - 1, lines_per_block)
     line_shape = distance.shape[1 - axis : 2 - axis] + distance.shape[2:]
     padding = jnp.full((1,) + line_shape[1:], INF, distance.dtype)
     closed = jnp.zeros((1,) + line_shape[1:], bool)
-    # Positions in a block of lines_per_block + 1 lines: the previous line first, then the lines in sweep order.
-    order = list(range(lines_per_block, -1, -1)) if reverse else list(range(lines_per_block + 1))
 
     sweep = (axis if original_axis is None else original_axis, reverse)
     low_bit, high_bit = (_DIAGONAL_BITS[direction] for direction in _SWEEP_DIAGONALS[sweep])
+    step_grid = free if bits is None else bits
 
     def relax_line(previous, current, current_free, low_open, high_open):
         diagonal = previous + jnp.float32(SQRT2)
@@ -161,28 +161,27 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, b
     def read_steps(line_bits):
         return tuple((line_bits & jnp.uint8(bit)) != 0 for bit in (_FREE_BIT, low_bit, high_bit))
 
-    def step(block, grid):
-        first_count = jnp.minimum(1 + block * lines_per_block, length - lines_per_block)
-        first = length - first_count - lines_per_block if reverse else first_count - 1
-
-        def window(array):
-            return lax.dynamic_slice_in_dim(array, first, lines_per_block + 1, axis)
-
-        values = window(grid)
-        step_lines = window(free if bits is None else bits)
-        new_lines = {order[0]: _line(values, order[0], axis)}
-        previous = new_lines[order[0]]
-        for before, position in zip(order[:-1], order[1:], strict=True):
-            if bits is None:
-                steps = derived_steps(_line(step_lines, before, axis), _line(step_lines, position, axis))
-            else:
-                steps = read_steps(_line(step_lines, position, axis))
+    def relax_block(start, count: int, grid):
+        """Relax the ``count`` lines from sweep position ``start`` on, given the line before them."""
+        first = length - start - count if reverse else start  # the block's lowest index along axis
+        before = first + count if reverse else first - 1  # the line the block's first line relaxes from
+        values = lax.dynamic_slice_in_dim(grid, first, count, axis)
+        step_lines = lax.dynamic_slice_in_dim(step_grid, first, count, axis)
+        previous = _line(lax.dynamic_slice_in_dim(grid, before, 1, axis), 0, axis)
+        previous_free = _line(lax.dynamic_slice_in_dim(free, before, 1, axis), 0, axis) if bits is None else None
+        new_lines = {}
+        for position in (range(count - 1, -1, -1) if reverse else range(count)):
+            step_line = _line(step_lines, position, axis)
+            steps = derived_steps(previous_free, step_line) if bits is None else read_steps(step_line)
             previous = relax_line(previous, _line(values, position, axis), *steps)
+            previous_free = step_line
             new_lines[position] = previous
-        block_values = jnp.stack([new_lines[position] for position in range(lines_per_block + 1)], axis=axis)
+        block_values = jnp.stack([new_lines[position] for position in range(count)], axis=axis)
         return lax.dynamic_update_slice_in_dim(grid, block_values, first, axis)
 
-    return lax.fori_loop(0, blocks, step, distance)
+    distance = lax.fori_loop(
+        0, full_blocks, lambda block, grid: relax_block(1 + block * lines_per_block, lines_per_block, grid), distance)
+    return relax_block(1 + full_blocks * lines_per_block, tail, distance) if tail else distance
 
 
 def _sweep_grids(free: jax.Array, layout: SweepLayout) -> dict:
