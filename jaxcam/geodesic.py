@@ -128,10 +128,10 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, b
     ``lines_per_block`` lines per loop iteration, as one block: read the block, update its lines
     one after the other, write them back with one update. On a GPU each loop iteration pays a
     fixed latency that dwarfs a line's work. (``fori_loop(unroll=k)`` instead made XLA copy the
-    whole grid inside the loop: 5-6x slower on the CPU.) Each block reads the line before it and
-    writes only its own lines; the lines left over after the whole blocks are one smaller block.
-    (Carrying the block's last line to the next iteration instead of reading it back measured
-    3.3x slower on one CPU core: docs/design/geodesic.md.)
+    whole grid inside the loop: 5-6x slower on the CPU.) Each block reads itself and the line
+    before it as one window and writes only its own lines; the lines left over after the whole
+    blocks are one smaller block. (Carrying the block's last line to the next iteration instead
+    of reading it back measured 3.3x slower on one CPU core: docs/design/geodesic.md.)
     """
     length = distance.shape[axis]
     if length < 2:
@@ -165,10 +165,14 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, b
         """Relax the ``count`` lines from sweep position ``start`` on, given the line before them."""
         first = length - start - count if reverse else start  # the block's lowest index along axis
         before = first + count if reverse else first - 1  # the line the block's first line relaxes from
-        values = lax.dynamic_slice_in_dim(grid, first, count, axis)
-        step_lines = lax.dynamic_slice_in_dim(step_grid, first, count, axis)
-        previous = _line(lax.dynamic_slice_in_dim(grid, before, 1, axis), 0, axis)
-        previous_free = _line(lax.dynamic_slice_in_dim(free, before, 1, axis), 0, axis) if bits is None else None
+        low = first if reverse else before  # one window: the block and the line before it
+        offset, edge = (0, count) if reverse else (1, 0)  # where the block starts in it; the line before
+        window = lax.dynamic_slice_in_dim(grid, low, count + 1, axis)
+        step_window = lax.dynamic_slice_in_dim(step_grid, low, count + 1, axis)
+        values = lax.slice_in_dim(window, offset, offset + count, axis=axis)
+        step_lines = lax.slice_in_dim(step_window, offset, offset + count, axis=axis)
+        previous = _line(window, edge, axis)
+        previous_free = _line(step_window, edge, axis) if bits is None else None
         new_lines = {}
         for position in (range(count - 1, -1, -1) if reverse else range(count)):
             step_line = _line(step_lines, position, axis)
