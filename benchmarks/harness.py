@@ -116,8 +116,9 @@ def keeping_rows(writer: ResultWriter):
     """Ends the measuring early, keeping the rows so far, when the run is interrupted (a stage's
     time limit in experiments/gpu_session.sh sends SIGINT; a plain ``timeout`` sends SIGTERM, taken
     here the same way: one H100 call lost its rows to it) or a size does not fit in device
-    memory; the caller writes them after the ``with``."""
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    memory; the caller writes them after the ``with``. Both signals get the handler: a process that
+    its shell started in the background, or a pytest-xdist worker, ignores SIGINT by default."""
+    previous = {number: signal.signal(number, _interrupt) for number in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
     except KeyboardInterrupt:
@@ -128,7 +129,8 @@ def keeping_rows(writer: ResultWriter):
         print(f"out of device memory ({str(error).splitlines()[0][:200]}): keeping the {len(writer.records)} rows "
               "measured; the larger sizes were not run", flush=True)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 class ResultWriter:

@@ -9,12 +9,18 @@ from benchmarks.harness import ResultWriter, keeping_rows
 
 
 @pytest.mark.parametrize("signal_number", [signal.SIGTERM, signal.SIGINT])
-def test_keeping_rows_survives_the_time_limits_signal(signal_number):
-    writer = ResultWriter("harness_test", ["variant", "steps_per_second"])
-    before = signal.getsignal(signal.SIGTERM)
-    with keeping_rows(writer):
-        writer.add(variant="first", steps_per_second=1.0)
-        os.kill(os.getpid(), signal_number)  # what `timeout` (TERM) or a stage's limit (INT) sends
-        writer.add(variant="never measured", steps_per_second=2.0)
-    assert [record["variant"] for record in writer.records] == ["first"]
-    assert signal.getsignal(signal.SIGTERM) is before
+@pytest.mark.parametrize("sigint_ignored", [False, True])
+def test_keeping_rows_survives_the_time_limits_signal(signal_number, sigint_ignored):
+    # A background job of a non-interactive shell (and a pytest-xdist worker) starts with SIGINT ignored.
+    outer = signal.signal(signal.SIGINT, signal.SIG_IGN if sigint_ignored else signal.default_int_handler)
+    try:
+        writer = ResultWriter("harness_test", ["variant", "steps_per_second"])
+        before = {number: signal.getsignal(number) for number in (signal.SIGTERM, signal.SIGINT)}
+        with keeping_rows(writer):
+            writer.add(variant="first", steps_per_second=1.0)
+            os.kill(os.getpid(), signal_number)  # what `timeout` (TERM) or a stage's limit (INT) sends
+            writer.add(variant="never measured", steps_per_second=2.0)
+        assert [record["variant"] for record in writer.records] == ["first"]
+        assert {number: signal.getsignal(number) for number in before} == before
+    finally:
+        signal.signal(signal.SIGINT, outer)
