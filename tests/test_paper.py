@@ -37,8 +37,9 @@ def test_cheap_steps_rebuild_the_committed_tables(tmp_path, monkeypatch):
 
 def test_every_table_the_planner_step_draws_has_its_picture_committed():
     # `make paper` draws a curves figure beside each evaluation table; a missing one would be a new file.
-    for path in paper.evaluation_tables(RESULTS):
-        assert path.with_suffix(".png").exists(), f"{path.with_suffix('.png')} is drawn by make paper: commit it"
+    missing = [path.with_suffix(".png").name for path in paper.evaluation_tables(RESULTS)
+               if not path.with_suffix(".png").exists()]
+    assert not missing, f"make paper draws these beside their tables; run it and commit them: {missing}"
 
 
 def test_the_cartpole_check_compares_what_a_run_learns_not_its_times():
