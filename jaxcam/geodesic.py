@@ -125,13 +125,13 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, b
 
     A fori_loop updating the carried grid in place, not a scan stacking lines: under vmap the
     scan version copied the whole batch of grids on every line (measured 2-3x slower).
-    ``lines_per_block`` lines per loop iteration, as one block: read the block, update its lines
-    one after the other, write them back with one update. On a GPU each loop iteration pays a
-    fixed latency that dwarfs a line's work. (``fori_loop(unroll=k)`` instead made XLA copy the
-    whole grid inside the loop: 5-6x slower on the CPU.) Each block reads itself and the line
-    before it as one window and writes only its own lines; the lines left over after the whole
-    blocks are one smaller block. (Carrying the block's last line to the next iteration instead
-    of reading it back measured 3.3x slower on one CPU core: docs/design/geodesic.md.)
+    ``lines_per_block`` lines per loop iteration, as one block: read the block and the line before
+    it as one window, update the block's lines one after the other, write only them back with one
+    update; the lines left over after the whole blocks are one smaller block. On a GPU each loop
+    iteration pays a fixed latency that dwarfs a line's work. (``fori_loop(unroll=k)`` instead made
+    XLA copy the whole grid inside the loop: 5-6x slower on the CPU. Carrying the block's last
+    line to the next iteration instead of reading it back measured 3.3x slower on one CPU core:
+    docs/design/geodesic.md.)
     """
     length = distance.shape[axis]
     if length < 2:
@@ -164,9 +164,9 @@ def _sweep(distance, free, axis: int, reverse: bool, lines_per_block: int = 1, b
     def relax_block(start, count: int, grid):
         """Relax the ``count`` lines from sweep position ``start`` on, given the line before them."""
         first = length - start - count if reverse else start  # the block's lowest index along axis
-        before = first + count if reverse else first - 1  # the line the block's first line relaxes from
-        low = first if reverse else before  # one window: the block and the line before it
-        offset, edge = (0, count) if reverse else (1, 0)  # where the block starts in it; the line before
+        # One window of the block and the line before it (above it when reversed): where the window
+        # starts, where the block starts in it, and where the line before is in it.
+        low, offset, edge = (first, 0, count) if reverse else (first - 1, 1, 0)
         window = lax.dynamic_slice_in_dim(grid, low, count + 1, axis)
         step_window = lax.dynamic_slice_in_dim(step_grid, low, count + 1, axis)
         values = lax.slice_in_dim(window, offset, offset + count, axis=axis)
