@@ -379,6 +379,73 @@ def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
     return kernel(jnp.where(free, distance_cells, INF), free)
 
 
+# An unsettled-fields call relaxes the active fields of a vmapped batch in chunks of a quarter of the batch
+# (``relax_unsettled_cells``): the chunks that hold no active field are not run.
+UNSETTLED_CHUNKS = 4
+
+
+def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple[jax.Array, jax.Array]:
+    """(distances, lowered): ``relax_cells`` of a field where ``unsettled``, and where not, only its
+    non-free cells set to +inf; ``lowered`` (bool) is whether the call lowered any value.
+
+    A field the last call did not lower is a fixed point of the relaxation on that call's ``free``,
+    and it stays one on any ``free`` that has lost cells since (its values bound every remaining
+    edge), so leaving it out gives the same values, bit for bit, as relaxing it. Under ``jax.vmap``
+    the unsettled fields of the batch are gathered into chunks of ``UNSETTLED_CHUNKS``-th of the
+    batch and only chunks that hold one run: the anytime planner's fields settle in 2-4 of their 8
+    rounds (docs/design/geodesic.md), so most of the rounds it paid for changed nothing.
+    """
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise ValueError(f"rounds must be a static Python int >= 0, got {rounds!r}")
+    distance_cells = jnp.asarray(distance_cells, jnp.float32)
+    free = jnp.asarray(free, dtype=bool)
+    _check_free_and_sources(free, distance_cells, "distance_cells")
+    layout = sweep_layout()
+    kernel = functools.partial(_relax_rounds, rounds=rounds, layout=layout)
+    kernel = _batch_minor(kernel) if layout.batch_minor else kernel
+    masked = jnp.where(free, distance_cells, INF)
+    return _unsettled_only(kernel)(masked, free, jnp.asarray(unsettled, dtype=bool))
+
+
+def _unsettled_only(kernel):
+    """``(distance, free, unsettled) -> (distance, lowered)``: ``kernel`` run where ``unsettled``; under
+    ``jax.vmap`` on the unsettled fields only, a chunk of the batch at a time (active ones first, in
+    order; a chunk's spare slots read a clipped index and are written nowhere)."""
+
+    def lowered_by(before, after):
+        return jnp.any(after < before, axis=(-2, -1))
+
+    @jax.custom_batching.custom_vmap
+    def one(distance, free, unsettled):
+        relaxed = lax.cond(unsettled, kernel, lambda value, _: value, distance, free)
+        return relaxed, lowered_by(distance, relaxed)
+
+    @one.def_vmap
+    def batched(axis_size, in_batched, distance, free, unsettled):
+        distance, free, unsettled = (value if is_batched else jnp.broadcast_to(value, (axis_size,) + value.shape)
+                                     for value, is_batched in zip((distance, free, unsettled), in_batched, strict=True))
+        chunk = -(-axis_size // UNSETTLED_CHUNKS)
+        order = jnp.argsort(~unsettled, stable=True).astype(jnp.int32)
+        order = jnp.concatenate([order, jnp.full(chunk * UNSETTLED_CHUNKS - axis_size, axis_size, jnp.int32)])
+        count = jnp.count_nonzero(unsettled).astype(jnp.int32)
+
+        def run_chunk(index, carry):
+            values, lowered = carry
+            slots = lax.dynamic_slice_in_dim(order, index * chunk, chunk)
+            valid = index * chunk + jnp.arange(chunk, dtype=jnp.int32) < count
+            before = jnp.take(values, slots, axis=0, mode="clip")
+            after = jax.vmap(kernel)(before, jnp.take(free, slots, axis=0, mode="clip"))
+            slots = jnp.where(valid, slots, axis_size)  # spare slots write nowhere
+            return (values.at[slots].set(after, mode="drop"),
+                    lowered.at[slots].set(lowered_by(before, after), mode="drop"))
+
+        chunks = (count + chunk - 1) // chunk
+        result = lax.fori_loop(0, chunks, run_chunk, (distance, jnp.zeros(axis_size, bool)))
+        return result, (True, True)
+
+    return one
+
+
 def relax_window(distance, free, rounds: int) -> jax.Array:
     """``rounds`` (static) synchronous relaxations of a small grid's distances (cells), float32:
     each cell takes the least of itself and its 8 neighbours plus the step (no corner cutting);

@@ -303,7 +303,10 @@ def _planner_rollout(navigation: str, planner: str, stride: int, steps: int):
             observation, state, _, terminated, truncated, info = wrapped.step(env_key, state, action, params)
             trace = {"action": jnp.where(done, -1, info["navigation_action"]),
                      "trigger": jnp.where(done, 0, info["found_trigger"]),
-                     "following_goal": jnp.where(done, -2, state.planner.following_goal)}
+                     "following_goal": jnp.where(done, -2, state.planner.following_goal),
+                     # The field being built, summed (equal fields give equal sums, bit for bit).
+                     "building": jnp.where(done, 0.0, jnp.sum(jnp.where(jnp.isfinite(state.planner.building),
+                                                                          state.planner.building, -1.0)))}
             if planner == "incremental":
                 marks = state.planner.marks
                 valid = (marks >> incremental.TAG_SHIFT).astype(jnp.int32) == state.planner.episode_tag
@@ -312,6 +315,7 @@ def _planner_rollout(navigation: str, planner: str, stride: int, steps: int):
                 trace["bits_match"] = done | jnp.all(state.planner.blocks == exact_bits(state, params))
                 trace["count_match"] = done | (state.planner.frontier_blocks
                                                == jnp.count_nonzero(state.planner.blocks & incremental.FRONTIER))
+                trace["settled"] = ~done & (state.planner.settled_goal != incremental.UNSETTLED)
             else:
                 trace["visited"] = jnp.where(done, -1, jnp.count_nonzero(state.planner.visited))
                 trace["bumped"] = jnp.where(done, -1, jnp.count_nonzero(state.planner.bumped))
@@ -349,8 +353,10 @@ def test_the_incremental_planner_plans_what_the_exact_one_plans(house, navigatio
     assert traces["incremental"]["count_match"].all()
     # The rollouts call FOUND on short paths (the other triggers, rare here, are tested on crafted maps above).
     assert (traces["exact"]["trigger"] == PATH_SHORT).any(), "no FOUND called: the triggers compare nothing"
+    # Most steps' builds are settled, and their rounds were left out (with the same fields, below).
+    assert traces["incremental"]["settled"].mean() > 0.3, "no settled builds: the skipped rounds are not tested"
     if stride == 2:  # at stride 1 the follower reads a window in local coordinates (rounding may differ)
-        for name in ("action", "trigger", "following_goal", "visited", "bumped"):
+        for name in ("action", "trigger", "following_goal", "visited", "bumped", "building"):
             np.testing.assert_array_equal(traces["incremental"][name], traces["exact"][name], err_msg=name)
     else:
         assert (traces["incremental"]["action"] == traces["exact"]["action"]).mean() > 0.95

@@ -204,6 +204,58 @@ def test_row_blocks_give_the_same_values(layout):
     np.testing.assert_array_equal(np.asarray(blocked), np.asarray(plain))
 
 
+@functools.cache
+def jitted_unsettled(layout, batch_axes):
+    """``relax_unsettled_cells`` of one round, vmapped over ``batch_axes`` leading axes (0: one field)."""
+    function = lambda distance, free, unsettled: geodesic.relax_unsettled_cells(distance, free, 1, unsettled)  # noqa: E731
+    for _ in range(batch_axes):
+        function = jax.vmap(function)
+    return traced_under(function, layout)
+
+
+@pytest.mark.parametrize("layout", BACKEND_LAYOUTS)
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([1, 5, 9]))
+def test_relax_unsettled_cells_relaxes_only_the_unsettled_fields(layout, seed, batch):
+    # In chunks of a quarter of the batch: 5 and 9 leave spare slots in the last chunk, and any
+    # number of unsettled fields (none, some, all) may come.
+    rng = np.random.default_rng(seed)
+    grids = [random_grid(int(rng.integers(2**31)), (16, 16), 0.3, 2) for _ in range(batch)]
+    free = np.stack([grid[0] for grid in grids])
+    start = np.stack([np.asarray(geodesic.initial_cells(*grid)) for grid in grids])
+    unsettled = rng.random(batch) < rng.choice([0.0, 0.5, 1.0])
+    relaxed = np.stack([np.asarray(jitted_relax(layout, 1)(start[index], free[index])) for index in range(batch)])
+    expected = np.where(unsettled[:, None, None], relaxed, np.where(free, start, np.inf))
+    values, lowered = jitted_unsettled(layout, 1)(start, free, unsettled)
+    np.testing.assert_array_equal(np.asarray(values), expected)
+    np.testing.assert_array_equal(np.asarray(lowered), unsettled & np.any(relaxed < start, axis=(1, 2)))
+    # Unbatched, and with the batch under a second vmap (the training seeds), the same values.
+    one, one_lowered = jitted_unsettled(layout, 0)(start[0], free[0], unsettled[0])
+    np.testing.assert_array_equal(np.asarray(one), expected[0])
+    assert bool(one_lowered) == bool(lowered[0])
+    if batch > 1:
+        halves = batch // 2 * 2
+        nested, _ = jitted_unsettled(layout, 2)(*(value[:halves].reshape(2, halves // 2, *value.shape[1:])
+                                                  for value in (start, free, unsettled)))
+        np.testing.assert_array_equal(np.asarray(nested).reshape(expected[:halves].shape), expected[:halves])
+
+
+@pytest.mark.parametrize("layout", BACKEND_LAYOUTS)
+def test_a_settled_field_stays_a_fixed_point_when_cells_are_lost(layout):
+    # Why the planner may leave a settled build out: a round of it on a free set that lost cells
+    # since (new obstacles) changes nothing that the masking alone does not.
+    free, sources = random_grid(3, (16, 16), 0.2, 2)
+    settled = jitted_relax(layout, 8)(geodesic.initial_cells(free, sources), free)
+    fewer = free & (np.random.default_rng(4).random(free.shape) > 0.1)
+    relaxed = np.asarray(jitted_relax(layout, 1)(settled, fewer))
+    left_out, lowered = jitted_unsettled(layout, 0)(settled, fewer, False)
+    np.testing.assert_array_equal(np.asarray(left_out), relaxed)
+    assert not bool(lowered)
+    # A free set that gained cells is not covered: a round there lowers the new cells.
+    assert np.any(np.asarray(jitted_relax(layout, 1)(np.where(fewer, settled, np.inf), free))[free & ~fewer]
+                  < np.inf)
+
+
 def test_relax_cells_rejects_bad_rounds():
     free, sources = random_grid(7, (6, 5), 0.3, 1)
     for rounds in (-1, 1.0, True):

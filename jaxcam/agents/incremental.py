@@ -22,6 +22,11 @@ when the followed field loses the agent) and the path follower are the reference
 
 What the reference reads over the whole grid and the incremental planner does not:
 
+- the rounds of a settled build: once a round lowers nothing, the build is a fixed point, and it stays
+  one while the free set only loses cells, so its later rounds until the next restart are left out
+  (``geodesic.relax_unsettled_cells``; under vmap only the chunks of the batch that hold an unsettled
+  build run);
+
 - ``bumped`` and ``visited`` (bool[H, W], reset at every episode start) are one uint16 grid of
   marks, ``episode tag << 2 | VISITED | BUMPED``: a mark counts only while its tag is the
   episode's, so an episode start costs a counter increment, not a pass over the grid (the tag
@@ -57,6 +62,8 @@ NAVIGABLE, FRONTIER, OPEN = 1, 2, 4
 VISITED, BUMPED = 1, 2
 TAG_SHIFT = 2
 TAG_MODULUS = 1 << 14
+# ``settled_goal`` of a build that its last round lowered (it needs more rounds).
+UNSETTLED = -2
 # Map cells around the agent's kept of a build when it is swapped in (``following``): 3.2 m at 0.05 m cells,
 # the same reach at every planning stride.
 FOLLOWING_RADIUS_CELLS = 64
@@ -76,6 +83,8 @@ class IncrementalPlannerState:
     following_origin: jax.Array  # int32[2]: the planning cell of following[0, 0]
     age: jax.Array  # int32: steps since ``building`` restarted
     building_goal: jax.Array  # int32: the goal index ``building`` has as its source, NO_GOAL for frontiers
+    settled_goal: jax.Array  # int32: the goal index of the step whose round lowered nothing in ``building``
+    # (no round is needed while it stays the goal; the goal's cell is part of the free set), UNSETTLED if it lowered
     following_goal: jax.Array  # int32: the goal index ``following`` has as its source, NO_GOAL for frontiers
     collisions: jax.Array  # int32: consecutive blocked FORWARD moves up to now
     blocks: jax.Array  # uint8[h, w]: NAVIGABLE | FRONTIER | OPEN per planning cell
@@ -91,7 +100,8 @@ def initial_state(shape, stride: int) -> IncrementalPlannerState:
     zero, no_goal = jnp.zeros((), jnp.int32), jnp.full((), NO_GOAL, jnp.int32)
     return IncrementalPlannerState(
         building=jnp.full(planning, jnp.inf, jnp.float32), following=jnp.full((size, size), jnp.inf, jnp.float32),
-        following_origin=jnp.zeros(2, jnp.int32), age=zero, building_goal=no_goal, following_goal=no_goal,
+        following_origin=jnp.zeros(2, jnp.int32), age=zero, building_goal=no_goal,
+        settled_goal=jnp.full((), UNSETTLED, jnp.int32), following_goal=no_goal,
         collisions=zero, blocks=jnp.zeros(planning, jnp.uint8), frontier_blocks=zero,
         marks=jnp.zeros(shape, jnp.uint16), episode_tag=zero)
 
@@ -354,7 +364,12 @@ def plan(
     target_goal = jnp.where(goal_seen, goal_index, NO_GOAL).astype(jnp.int32)
     restart = (state.age >= agent_config.replan_interval) | (target_goal != state.building_goal) | episode_start
     building = jnp.where(restart, geodesic.initial_cells(planning_free, sources), state.building)
-    building = geodesic.relax_cells(building, planning_free, agent_config.relaxations_per_step)
+    # A settled build is a fixed point on a free set that only loses cells (the map's obstacles and bumps
+    # only grow within an episode, and the goal's cell stays the same one): its rounds would change
+    # nothing, and are left out.
+    building, lowered = geodesic.relax_unsettled_cells(building, planning_free, agent_config.relaxations_per_step,
+                                                       restart | (state.settled_goal != goal_index))
+    settled_goal = jnp.where(lowered, UNSETTLED, goal_index).astype(jnp.int32)
 
     stale = episode_start | ((state.following_goal != NO_GOAL) & (state.following_goal != goal_index))
     following = jnp.where(stale, jnp.inf, state.following)
@@ -397,6 +412,6 @@ def plan(
                                                     path_cells, world, agent_config)
     new_state = IncrementalPlannerState(
         building=building, following=following, following_origin=following_origin, age=age,
-        building_goal=target_goal, following_goal=following_goal, collisions=collisions, blocks=blocks,
-        frontier_blocks=frontier_blocks, marks=marks, episode_tag=tag)
+        building_goal=target_goal, settled_goal=settled_goal, following_goal=following_goal, collisions=collisions,
+        blocks=blocks, frontier_blocks=frontier_blocks, marks=marks, episode_tag=tag)
     return new_state, action, found_trigger
