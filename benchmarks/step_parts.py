@@ -15,7 +15,11 @@ mapper's box write, the planner's fields) gets its state donated, as in the roll
 Columns: ``us_per_env_step`` (wall time per env), ``traffic_per_env_step`` (``benchmarks.traffic``:
 each kernel of the compiled HLO reads its inputs and writes its outputs once, loops times their trip
 counts, in-place updates by their windows) and XLA's own cost analysis (``xla_bytes_per_env_step``,
-which counts loops once and in-place scatters whole; see ``benchmarks/traffic.py``). Parts are
+which counts loops once and in-place scatters whole; see ``benchmarks/traffic.py``). The incremental
+planner's sweep round runs only the chunks of the batch that hold an unsettled build
+(``geodesic.relax_unsettled_cells``), a loop whose trip count the compiled program does not know, so
+the traffic counts one chunk (a quarter of the envs); its time is what the step pays, and ``sweep round
+of every field`` is the round without the skip, on the same states. Parts are
 measured alone, so they do not sum exactly to the full step (fusion across parts, shared reads).
 Appends to ``benchmarks/results/step_parts.md`` and ``step_parts.jsonl``.
 """
@@ -189,6 +193,14 @@ def incremental_parts(wrapped):
                                          stride, world)[:2]
 
     def sweep_round(params, state, key):
+        # The step's round: the builds that are settled under the current goal and not restarting are left out.
+        free = (state.planner.blocks & incremental.NAVIGABLE) != 0
+        unsettled = ((state.planner.settled_goal != state.env.goal_index)
+                     | (state.planner.age >= agent_config.replan_interval))
+        return geodesic.relax_unsettled_cells(state.planner.building, free, agent_config.relaxations_per_step,
+                                              unsettled)
+
+    def every_field_round(params, state, key):
         free = (state.planner.blocks & incremental.NAVIGABLE) != 0
         return geodesic.relax_cells(state.planner.building, free, agent_config.relaxations_per_step)
 
@@ -197,7 +209,8 @@ def incremental_parts(wrapped):
 
     return {"planner (all)": (whole_planner, True), "planner: marks (visited, collision map)": (marks, True),
             "planner: masks under the mapper box": (box_masks, True),
-            "planner: masks around the agent": (agent_masks, True), "planner: sweep round": (sweep_round, True)}
+            "planner: masks around the agent": (agent_masks, True), "planner: sweep round": (sweep_round, True),
+            "planner: sweep round of every field": (every_field_round, True)}
 
 
 def timed_traffic(jitted, arguments) -> tuple[float, float]:

@@ -271,3 +271,18 @@ def test_coarse_distance_stride_is_a_close_conservative_variant():
         open_exact = heuristic_module.heuristic_direction(jnp.asarray(room * 0), pose, 0, exact_config)
         open_coarse = heuristic_module.heuristic_direction(jnp.asarray(room * 0), pose, 0, coarse_config)
         np.testing.assert_array_equal(np.asarray(open_exact.explorable), np.asarray(open_coarse.explorable))
+
+
+@pytest.mark.parametrize("camera_heading", [0, 5, 17])
+def test_circle_points_start_at_the_camera_and_turn_counter_clockwise(camera_heading):
+    pose = Pose.create(jnp.asarray(AGENT, jnp.float32), 0, camera_heading)
+    angles, cells = heuristic.circle_points(pose, CONFIG)
+    step = 360.0 / CONFIG.heuristic.num_points
+    camera_degrees = camera_heading * CONFIG.world.heading_step_degrees
+    for index in range(CONFIG.heuristic.num_points):
+        assert degrees(angles[index]) == round(camera_degrees + index * step) % 360
+        expected = AGENT + CONFIG.heuristic.radius * np.array([math.cos(angles[index]), math.sin(angles[index])])
+        np.testing.assert_array_equal(np.asarray(cells[index]), np.floor(expected[::-1] / CELL).astype(int))
+    # What heuristic_direction reports is the same circle.
+    np.testing.assert_allclose(np.asarray(run(np.zeros((SIZE, SIZE), np.uint8), camera_heading).point_angles),
+                               np.mod(np.asarray(angles), 2 * math.pi), atol=1e-6)

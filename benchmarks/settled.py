@@ -1,0 +1,112 @@
+"""How many of the incremental planner's builds need a round, step by step (issue 27).
+
+Usage::
+
+    python -m benchmarks.settled                          # CPU: houseexpo train, 256 envs, 3 buckets, 96 steps
+
+A build whose last round lowered nothing is settled, and the step leaves its rounds out
+(``geodesic.relax_unsettled_cells``) until it restarts or the goal changes. This runs the step
+``benchmarks.env`` times (occant planner + heuristic camera, auto-reset) and writes, per bucket, the
+share of envs whose build runs a round at a step (``run_share``: unsettled, restarting or with a new
+goal) and the share of the step's chunks that run (``chunk_share``, with ``geodesic.UNSETTLED_CHUNKS``
+chunks a bucket), over the steps after ``--warmup``. ``heuristic_share`` is the share of envs with an
+unexplored point on the heuristic module's circle: only there can its bounded wavefront decide theta*
+(elsewhere no point is explorable, whatever the distances), which bounds what leaving the wavefront out
+elsewhere could save. Appends to ``benchmarks/results/settled.md`` and
+``settled.jsonl``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks import env as env_benchmark
+from benchmarks.harness import ResultWriter, keeping_rows
+from jaxcam import geodesic, heuristic
+from jaxcam.agents.planners import NO_GOAL
+from jaxcam.evaluate import rule_camera
+
+COLUMNS = ["benchmark", "planner", "num_envs", "bucket", "bucket_envs", "grid", "steps", "run_share", "chunk_share",
+           "heuristic_share"]
+
+
+def unexplored_point(global_map, pose, extent, core):
+    """Whether a point of the heuristic module's circle lies on an unexplored cell of the scene."""
+    _, cells = heuristic.circle_points(pose, core)
+    inside = jnp.all((cells >= 0) & (cells < extent), axis=1)
+    clipped = jnp.clip(cells, 0, jnp.array(global_map.shape, jnp.int32) - 1)
+    known = global_map[clipped[:, 0], clipped[:, 1]]
+    return jnp.any(inside & (known == 0))
+
+
+def run_shares(env, wrapped, camera, bucket_params, carry, steps: int):
+    """float[steps, buckets, 3]: (share of envs that run a round, share of chunks that run, share of envs
+    with an unexplored circle point) per step."""
+    agent_config, core = wrapped.agent_config, wrapped.config.core
+    step = env_benchmark.step_function(env, camera)
+
+    def body(carry, key):
+        states = carry[1]
+        shares = []
+        for state, params in zip(states, bucket_params, strict=True):
+            planner = state.planner
+            # What the next step's plan runs a round for: a restart (replan_interval steps old, a new target, an
+            # episode start), a new goal, or an unsettled build (incremental.plan).
+            seen = jnp.take_along_axis(state.env.goals_seen, state.env.goal_index[:, None], axis=1)[:, 0]
+            target = jnp.where(seen, state.env.goal_index, NO_GOAL)
+            runs = ((planner.settled_goal != state.env.goal_index) | (planner.age >= agent_config.replan_interval)
+                    | (target != planner.building_goal) | (state.env.time == 0))
+            count = runs.shape[0]
+            chunk = -(-count // geodesic.UNSETTLED_CHUNKS)
+            extent = jax.vmap(wrapped.env.scene_extent, in_axes=(0, None))(state.env, params)
+            unexplored = jax.vmap(unexplored_point, in_axes=(0, 0, 0, None))(state.env.global_map, state.env.pose,
+                                                                             extent, core)
+            shares.append(jnp.stack([runs.mean(), jnp.ceil(runs.sum() / chunk) / geodesic.UNSETTLED_CHUNKS,
+                                     unexplored.mean()]))
+        carry, _ = step(bucket_params, carry, key)
+        return carry, jnp.stack(shares)
+
+    rollout = jax.jit(lambda carry, key: jax.lax.scan(body, carry, jax.random.split(key, steps)))
+    return np.asarray(rollout(carry, jax.random.PRNGKey(1))[1])
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", default="houseexpo")
+    parser.add_argument("--split", default="train")
+    parser.add_argument("--num-envs", type=int, default=256)
+    parser.add_argument("--num-buckets", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=96)
+    parser.add_argument("--warmup", type=int, default=32, help="first steps left out of the shares")
+    arguments = parser.parse_args(argv)
+    if arguments.warmup >= arguments.steps:
+        parser.error(f"--warmup ({arguments.warmup}) must be below --steps ({arguments.steps})")
+    writer = ResultWriter("settled", COLUMNS)
+    writer.header()
+    agents, params = env_benchmark.build(arguments.family, arguments.split, None, arguments.num_envs,
+                                         ["incremental:2"])
+    wrapped = agents["incremental:2"]
+    camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
+    env, bucket_params = env_benchmark.bucketed(wrapped, params, arguments.num_buckets, arguments.num_envs)
+    keys = jax.random.split(jax.random.PRNGKey(0), arguments.num_envs)
+    observation, state = jax.jit(env.reset_batch)(keys, bucket_params)
+    carry = (observation, state, jax.vmap(lambda _: camera.init())(keys))
+    with keeping_rows(writer):
+        shares = run_shares(env, wrapped, camera, bucket_params, carry, arguments.steps)
+        for bucket, (count, bucket_param) in enumerate(zip(env.num_envs, bucket_params, strict=True)):
+            measured = shares[arguments.warmup:, bucket]
+            writer.add(benchmark="settled", planner=env_benchmark.agent_label(wrapped.agent_config),
+                       num_envs=arguments.num_envs, bucket=bucket, bucket_envs=count,
+                       grid="x".join(str(n) for n in bucket_param.scenes.shape),
+                       steps=arguments.steps - arguments.warmup, run_share=float(measured[:, 0].mean()),
+                       chunk_share=float(measured[:, 1].mean()), heuristic_share=float(measured[:, 2].mean()))
+    markdown, _ = writer.write()
+    print(f"written to {markdown}")
+
+
+if __name__ == "__main__":
+    main()
