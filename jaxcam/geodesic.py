@@ -8,7 +8,8 @@ here computes exactly.
 
 One kernel per job, the fastest measured at the sizes jaxcam runs, on the CPU and on an H100
 (docs/design/geodesic.md): directional Gauss-Seidel sweeps for the full grid (``distance_field``,
-``relax_cells``), laid out per backend by ``sweep_layout``; synchronous relaxations on growing
+``relax_cells``; ``relax_unsettled_cells`` leaves out the fields a round would not change), laid out
+per backend by ``sweep_layout``; synchronous relaxations on growing
 squares in int16 fixed point for the bounded window (``bounded_distance_field``; float32 only
 past the int16 range). The kernels that lost (Jacobi and the log-depth "lines" transform on
 the full grid; float32 and full-window relaxations for the window) are gone; their figures
@@ -358,6 +359,20 @@ def _relax_rounds(distance, free, rounds: int, layout: SweepLayout):
     return lax.fori_loop(0, rounds, lambda _, value: _sweep_round(value, grids, layout), distance)
 
 
+def _rounds_kernel(distance_cells, free, rounds: int):
+    """(kernel (distance, free) -> distance of ``rounds`` rounds in the backend's layout, the distances
+    with non-free cells at +inf, free as bool), after checking the arguments."""
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise ValueError(f"rounds must be a static Python int >= 0, got {rounds!r}")
+    distance_cells = jnp.asarray(distance_cells, jnp.float32)
+    free = jnp.asarray(free, dtype=bool)
+    _check_free_and_sources(free, distance_cells, "distance_cells")
+    layout = sweep_layout()
+    kernel = functools.partial(_relax_rounds, rounds=rounds, layout=layout)
+    kernel = _batch_minor(kernel) if layout.batch_minor else kernel
+    return kernel, jnp.where(free, distance_cells, INF), free
+
+
 def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
     """``rounds`` (static) more relaxation rounds of a wavefront in cells, float32[H, W].
 
@@ -368,15 +383,8 @@ def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
     enough rounds reach the exact field of ``distance_field``; restart from ``initial_cells``
     when the map changes. Non-free cells are set to +inf.
     """
-    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
-        raise ValueError(f"rounds must be a static Python int >= 0, got {rounds!r}")
-    distance_cells = jnp.asarray(distance_cells, jnp.float32)
-    free = jnp.asarray(free, dtype=bool)
-    _check_free_and_sources(free, distance_cells, "distance_cells")
-    layout = sweep_layout()
-    kernel = functools.partial(_relax_rounds, rounds=rounds, layout=layout)
-    kernel = _batch_minor(kernel) if layout.batch_minor else kernel
-    return kernel(jnp.where(free, distance_cells, INF), free)
+    kernel, masked, free = _rounds_kernel(distance_cells, free, rounds)
+    return kernel(masked, free)
 
 
 # An unsettled-fields call relaxes the active fields of a vmapped batch in chunks of a quarter of the batch
@@ -395,15 +403,7 @@ def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple
     batch and only chunks that hold one run: the anytime planner's fields settle in 2-4 of their 8
     rounds (docs/design/geodesic.md), so most of the rounds it paid for changed nothing.
     """
-    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
-        raise ValueError(f"rounds must be a static Python int >= 0, got {rounds!r}")
-    distance_cells = jnp.asarray(distance_cells, jnp.float32)
-    free = jnp.asarray(free, dtype=bool)
-    _check_free_and_sources(free, distance_cells, "distance_cells")
-    layout = sweep_layout()
-    kernel = functools.partial(_relax_rounds, rounds=rounds, layout=layout)
-    kernel = _batch_minor(kernel) if layout.batch_minor else kernel
-    masked = jnp.where(free, distance_cells, INF)
+    kernel, masked, free = _rounds_kernel(distance_cells, free, rounds)
     return _unsettled_only(kernel)(masked, free, jnp.asarray(unsettled, dtype=bool))
 
 
