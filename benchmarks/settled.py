@@ -25,9 +25,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks import env as env_benchmark
+from benchmarks import step_parts
 from benchmarks.harness import ResultWriter, keeping_rows
 from jaxcam import geodesic, heuristic
-from jaxcam.agents.planners import NO_GOAL
 from jaxcam.evaluate import rule_camera
 
 COLUMNS = ["benchmark", "planner", "num_envs", "bucket", "bucket_envs", "grid", "steps", "run_share", "chunk_share",
@@ -53,15 +53,9 @@ def run_shares(env, wrapped, camera, bucket_params, carry, steps: int):
         states = carry[1]
         shares = []
         for state, params in zip(states, bucket_params, strict=True):
-            planner = state.planner
-            # What the next step's plan runs a round for: a restart (replan_interval steps old, a new target, an
-            # episode start), a new goal, or an unsettled build (incremental.plan).
-            seen = jnp.take_along_axis(state.env.goals_seen, state.env.goal_index[:, None], axis=1)[:, 0]
-            target = jnp.where(seen, state.env.goal_index, NO_GOAL)
-            runs = ((planner.settled_goal != state.env.goal_index) | (planner.age >= agent_config.replan_interval)
-                    | (target != planner.building_goal) | (state.env.time == 0))
+            runs = jax.vmap(step_parts.runs_round, in_axes=(0, None))(state, agent_config)
             count = runs.shape[0]
-            chunk = -(-count // geodesic.UNSETTLED_CHUNKS)
+            chunk = geodesic.unsettled_chunk_size(count)
             extent = jax.vmap(wrapped.env.scene_extent, in_axes=(0, None))(state.env, params)
             unexplored = jax.vmap(unexplored_point, in_axes=(0, 0, 0, None))(state.env.global_map, state.env.pose,
                                                                              extent, core)

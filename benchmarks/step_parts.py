@@ -154,6 +154,16 @@ def planner_parts(wrapped):
             "planner: sweep round": (sweep_round, True)}
 
 
+def runs_round(state, agent_config):
+    """Whether the incremental planner's build runs a round at the step from ``state`` (one env; the
+    episode starts where the env's time is 0, as ``PlannerCameraEnv.step`` passes it)."""
+    env_state = state.env
+    goal_seen = env_state.goals_seen[env_state.goal_index]
+    _, restart = planners.build_target(state.planner, goal_seen, env_state.goal_index, env_state.time == 0,
+                                       agent_config)
+    return incremental.runs_round(state.planner, env_state.goal_index, restart)
+
+
 def incremental_parts(wrapped):
     """The incremental planner's parts (``agents.incremental.plan``)."""
     env, agent_config = wrapped.env, wrapped.agent_config
@@ -198,10 +208,8 @@ def incremental_parts(wrapped):
     def sweep_round(params, state, key):
         # The step's round: the builds that are settled under the current goal and not restarting are left out.
         free = (state.planner.blocks & incremental.NAVIGABLE) != 0
-        unsettled = ((state.planner.settled_goal != state.env.goal_index)
-                     | (state.planner.age >= agent_config.replan_interval))
         return geodesic.relax_unsettled_cells(state.planner.building, free, agent_config.relaxations_per_step,
-                                              unsettled)
+                                              runs_round(state, agent_config))
 
     def every_field_round(params, state, key):
         free = (state.planner.blocks & incremental.NAVIGABLE) != 0

@@ -392,6 +392,11 @@ def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
 UNSETTLED_CHUNKS = 4
 
 
+def unsettled_chunk_size(batch_size: int) -> int:
+    """Fields in each chunk ``relax_unsettled_cells`` runs under vmap over ``batch_size`` fields."""
+    return -(-batch_size // UNSETTLED_CHUNKS)
+
+
 def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple[jax.Array, jax.Array]:
     """(distances, lowered): ``relax_cells`` of a field where ``unsettled``, and where not, only its
     non-free cells set to +inf; ``lowered`` (bool) is whether the call lowered any value.
@@ -424,7 +429,7 @@ def _unsettled_only(kernel):
     def batched(axis_size, in_batched, distance, free, unsettled):
         distance, free, unsettled = (value if is_batched else jnp.broadcast_to(value, (axis_size,) + value.shape)
                                      for value, is_batched in zip((distance, free, unsettled), in_batched, strict=True))
-        chunk = -(-axis_size // UNSETTLED_CHUNKS)
+        chunk = unsettled_chunk_size(axis_size)
         order = jnp.argsort(~unsettled, stable=True).astype(jnp.int32)
         order = jnp.concatenate([order, jnp.full(chunk * UNSETTLED_CHUNKS - axis_size, axis_size, jnp.int32)])
         count = jnp.count_nonzero(unsettled).astype(jnp.int32)

@@ -291,6 +291,13 @@ def box_blocks(box_shape, stride: int, world) -> tuple[int, int]:
     return tuple((size + 2 * margin - 1) // stride + 2 for size in box_shape)
 
 
+def runs_round(state: IncrementalPlannerState, goal_index, restart):
+    """Whether the build runs its rounds this step: it restarts, or it is not settled under this goal. A
+    settled build is a fixed point on a free set that only loses cells (the map's obstacles and bumps only
+    grow within an episode, and the goal's cell stays the same one): its rounds would change nothing."""
+    return restart | (state.settled_goal != goal_index)
+
+
 def plan(
     navigation: str,
     state: IncrementalPlannerState,
@@ -361,14 +368,10 @@ def plan(
     sources = jnp.where(goal_seen, goal_block & at_goal.navigable_goal[0, 0],
                         jnp.where(any_frontier, frontier_sources, open_sources))
 
-    target_goal = jnp.where(goal_seen, goal_index, NO_GOAL).astype(jnp.int32)
-    restart = (state.age >= agent_config.replan_interval) | (target_goal != state.building_goal) | episode_start
+    target_goal, restart = planners.build_target(state, goal_seen, goal_index, episode_start, agent_config)
     building = jnp.where(restart, geodesic.initial_cells(planning_free, sources), state.building)
-    # A settled build is a fixed point on a free set that only loses cells (the map's obstacles and bumps
-    # only grow within an episode, and the goal's cell stays the same one): its rounds would change
-    # nothing, and are left out.
     building, lowered = geodesic.relax_unsettled_cells(building, planning_free, agent_config.relaxations_per_step,
-                                                       restart | (state.settled_goal != goal_index))
+                                                       runs_round(state, goal_index, restart))
     settled_goal = jnp.where(lowered, UNSETTLED, goal_index).astype(jnp.int32)
 
     stale = episode_start | ((state.following_goal != NO_GOAL) & (state.following_goal != goal_index))

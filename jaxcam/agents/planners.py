@@ -201,6 +201,15 @@ def found_call(collisions, episode_start, collided, goal_seen, goal_index, follo
     return collisions, trigger
 
 
+def build_target(planner_state, goal_seen, goal_index, episode_start, agent_config: AgentConfig):
+    """(the goal index the build plans to, int32: the current goal once seen, else NO_GOAL for frontiers;
+    whether the build restarts this step: ``replan_interval`` steps old, a new target or an episode start).
+    Both planners' rule (this one and ``agents.incremental``)."""
+    target_goal = jnp.where(goal_seen, goal_index, NO_GOAL).astype(jnp.int32)
+    restart = (planner_state.age >= agent_config.replan_interval) | (target_goal != planner_state.building_goal)
+    return target_goal, restart | episode_start
+
+
 def plan(
     navigation: str,
     planner_state: PlannerState,
@@ -270,9 +279,7 @@ def plan(
     # Nothing left to explore but the goal unseen: head for any unexplored navigable cell.
     frontiers = jnp.where(jnp.any(frontiers), frontiers, (global_map == 0) & ~visited & free)
     sources = jnp.where(goal_seen, goal, frontiers)
-    target_goal = jnp.where(goal_seen, goal_index, NO_GOAL).astype(jnp.int32)
-    restart = (planner_state.age >= agent_config.replan_interval) | (target_goal != planner_state.building_goal)
-    restart = restart | episode_start
+    target_goal, restart = build_target(planner_state, goal_seen, goal_index, episode_start, agent_config)
     # The wavefront runs on the planning grid (the map itself at stride 1).
     stride = agent_config.planning_stride
     planning_free = coarsen(free, stride)
