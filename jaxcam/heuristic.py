@@ -180,15 +180,20 @@ def _coarse_distance_window(free, local_agent, radius: int, stride: int, cell_si
     return jnp.where(fine <= radius * cell_size + 1e-6, fine, jnp.inf)
 
 
+def camera_angle_of(camera_heading, world):
+    """float32 world angle (radians) of a camera heading index in [0, heading_count)."""
+    return camera_heading.astype(jnp.float32) * math.radians(world.heading_step_degrees)
+
+
 def circle_points(pose, config: CoreConfig):
     """(world angles float32[K], cells int32[K, 2] as (row, col)) of the K points on the circle of
     radius r around the agent, point 0 in the camera direction, counter-clockwise."""
     world, points = config.world, config.heuristic.num_points
     camera_heading = jnp.mod(jnp.asarray(pose.camera_heading, jnp.int32), world.heading_count)
-    camera_angle = camera_heading.astype(jnp.float32) * math.radians(world.heading_step_degrees)
-    point_angles = camera_angle + jnp.asarray(2 * math.pi * np.arange(points) / points, jnp.float32)
-    offsets = config.heuristic.radius * jnp.stack([jnp.cos(point_angles), jnp.sin(point_angles)], -1)
-    point_positions = jnp.asarray(pose.position, jnp.float32) + offsets
+    offsets = jnp.asarray(2 * math.pi * np.arange(points) / points, jnp.float32)
+    point_angles = camera_angle_of(camera_heading, world) + offsets
+    point_positions = jnp.asarray(pose.position, jnp.float32) + config.heuristic.radius * jnp.stack(
+        [jnp.cos(point_angles), jnp.sin(point_angles)], -1)
     return point_angles, jnp.floor(point_positions[:, ::-1] / world.cell_size).astype(jnp.int32)
 
 
@@ -214,7 +219,9 @@ def heuristic_direction(global_map, pose, upcoming_navigation_action, config: Co
     camera_heading = jnp.mod(jnp.asarray(pose.camera_heading, jnp.int32), world.heading_count)
     body_heading = jnp.mod(jnp.asarray(pose.body_heading, jnp.int32), world.heading_count)
     point_angles, point_cells = circle_points(pose, config)
-    camera_angle = point_angles[0]  # point 0 lies in the camera direction (an offset of 0)
+    # The camera's own angle, not point 0's: read from the point angles, XLA's fusion moved theta* by an ulp
+    # and changed episodes (the README's transfer run: occant+heuristic SPL 65.5 -> 65.3).
+    camera_angle = camera_angle_of(camera_heading, world)
 
     extent = jnp.asarray((height, width) if extent is None else extent, jnp.int32)
     agent_cell = jnp.floor(position[::-1] / cell_size).astype(jnp.int32)
