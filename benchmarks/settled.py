@@ -8,7 +8,7 @@ A build whose last round lowered nothing is settled, and the step leaves its rou
 (``geodesic.relax_unsettled_cells``) until it restarts or the goal changes. This runs the step
 ``benchmarks.env`` times (occant planner + heuristic camera, auto-reset) and writes, per bucket, the
 share of envs whose build runs a round at a step (``run_share``: unsettled, restarting or with a new
-goal) and the share of the step's chunks that run (``chunk_share``, with ``geodesic.UNSETTLED_CHUNKS``
+goal) and the share of the step's chunks that run (``chunk_share``, with ``geodesic.SweepLayout.unsettled_chunks``
 chunks a bucket), over the steps after ``--warmup``. ``heuristic_share`` is the share of envs with an
 unexplored point on the heuristic module's circle: only there can its bounded wavefront decide theta*
 (elsewhere no point is explorable, whatever the distances), which bounds what leaving the wavefront out
@@ -59,8 +59,8 @@ def run_shares(env, wrapped, camera, bucket_params, carry, steps: int):
             extent = jax.vmap(wrapped.env.scene_extent, in_axes=(0, None))(state.env, params)
             unexplored = jax.vmap(unexplored_point, in_axes=(0, 0, 0, None))(state.env.global_map, state.env.pose,
                                                                              extent, core)
-            shares.append(jnp.stack([runs.mean(), jnp.ceil(runs.sum() / chunk) / geodesic.UNSETTLED_CHUNKS,
-                                     unexplored.mean()]))
+            chunks = geodesic.sweep_layout().unsettled_chunks
+            shares.append(jnp.stack([runs.mean(), jnp.ceil(runs.sum() / chunk) / chunks, unexplored.mean()]))
         carry, _ = step(bucket_params, carry, key)
         return carry, jnp.stack(shares)
 

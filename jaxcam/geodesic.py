@@ -267,11 +267,15 @@ class SweepLayout:
     rows_per_iteration: int  # rows of a ``relax_cells`` sweep updated per loop iteration, as one block
     transposed_columns: bool  # sweep the columns as the rows of a transposed copy (else along axis 1 in place)
     precomputed_costs: bool  # read the packed step grid made once per call (_step_bits; else derive the steps per line)
+    # Chunks ``relax_unsettled_cells`` splits a vmapped batch into, running only those that hold an unsettled
+    # field; 1: the whole batch in place, run when any field is unsettled (no sort, no gather).
+    unsettled_chunks: int = 1
 
     def label(self) -> str:
         """How benchmark rows name it."""
         return (f"sweep unroll={self.rows_per_iteration}" + (" transposed" if self.transposed_columns else "")
-                + (" costs" if self.precomputed_costs else ""))
+                + (" costs" if self.precomputed_costs else "")
+                + (f" chunks={self.unsettled_chunks}" if self.unsettled_chunks != 1 else ""))
 
 
 _LAYOUT_OVERRIDES: list = []
@@ -302,12 +306,25 @@ def sweep_layout() -> SweepLayout:
     "lines" round took 7.1 and 55.8 ms per planner call (against 4.8 and 21.5), and Jacobi
     needs one round per cell of the longest path (0.279 against 0.053 ms per converged field;
     it won only on 128 x 128 grids at 256 envs).
+
+    Settled fields (``relax_unsettled_cells``): on the CPU, running only the quarters of the batch
+    that hold an unsettled field made the full step 1.2-1.3x faster (256 envs); on the H100 the
+    same chunks made it 0.81x as fast (4,096 envs: 263 against 327 k env-steps/s, one machine),
+    since each chunk pays the sweep loop's latency again and the gathers cost bandwidth: 4 chunks
+    on the CPU, the whole batch at once on the GPU.
     """
     if _LAYOUT_OVERRIDES:
         return _LAYOUT_OVERRIDES[-1]
-    if jax.default_backend() == "cpu":
-        return SweepLayout(batch_minor=True, rows_per_iteration=1, transposed_columns=False, precomputed_costs=True)
-    return SweepLayout(batch_minor=False, rows_per_iteration=8, transposed_columns=True, precomputed_costs=True)
+    return backend_sweep_layout(jax.default_backend())
+
+
+def backend_sweep_layout(backend: str) -> SweepLayout:
+    """The measured layout of ``backend`` (``jax.default_backend()``: "cpu", or any accelerator)."""
+    if backend == "cpu":
+        return SweepLayout(batch_minor=True, rows_per_iteration=1, transposed_columns=False, precomputed_costs=True,
+                           unsettled_chunks=4)
+    return SweepLayout(batch_minor=False, rows_per_iteration=8, transposed_columns=True, precomputed_costs=True,
+                       unsettled_chunks=1)
 
 
 _DISTANCE_CELLS_BATCH_MINOR = _batch_minor(_distance_cells_sweep)
@@ -387,14 +404,10 @@ def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
     return kernel(masked, free)
 
 
-# An unsettled-fields call relaxes the active fields of a vmapped batch in chunks of a quarter of the batch
-# (``relax_unsettled_cells``): the chunks that hold no active field are not run.
-UNSETTLED_CHUNKS = 4
-
-
 def unsettled_chunk_size(batch_size: int) -> int:
-    """Fields in each chunk ``relax_unsettled_cells`` runs under vmap over ``batch_size`` fields."""
-    return -(-batch_size // UNSETTLED_CHUNKS)
+    """Fields in each chunk ``relax_unsettled_cells`` runs under vmap over ``batch_size`` fields, in the
+    backend's layout (``SweepLayout.unsettled_chunks``)."""
+    return -(-batch_size // sweep_layout().unsettled_chunks)
 
 
 def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple[jax.Array, jax.Array]:
@@ -404,18 +417,19 @@ def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple
     A field the last call did not lower is a fixed point of the relaxation on that call's ``free``,
     and it stays one on any ``free`` that has lost cells since (its values bound every remaining
     edge), so leaving it out gives the same values, bit for bit, as relaxing it. Under ``jax.vmap``
-    the unsettled fields of the batch are gathered into chunks of ``UNSETTLED_CHUNKS``-th of the
-    batch and only chunks that hold one run: the anytime planner's fields settle in 2-4 of their 8
-    rounds (docs/design/geodesic.md), so most of the rounds it paid for changed nothing.
+    the unsettled fields of the batch are gathered into ``SweepLayout.unsettled_chunks`` chunks
+    and only chunks that hold one run (with one chunk, the whole batch runs in place when any
+    field is unsettled): the anytime planner's fields settle in 2-4 of their 8 rounds
+    (docs/design/geodesic.md), so most of the rounds it paid for changed nothing.
     """
     kernel, masked, free = _rounds_kernel(distance_cells, free, rounds)
-    return _unsettled_only(kernel)(masked, free, jnp.asarray(unsettled, dtype=bool))
+    return _unsettled_only(kernel, sweep_layout().unsettled_chunks)(masked, free, jnp.asarray(unsettled, dtype=bool))
 
 
-def _unsettled_only(kernel):
+def _unsettled_only(kernel, chunks: int):
     """``(distance, free, unsettled) -> (distance, lowered)``: ``kernel`` run where ``unsettled``; under
-    ``jax.vmap`` on the unsettled fields only, a chunk of the batch at a time (active ones first, in
-    order; a chunk's spare slots read a clipped index and are written nowhere)."""
+    ``jax.vmap`` on the unsettled fields only, one of ``chunks`` chunks of the batch at a time (active
+    ones first, in order; a chunk's spare slots read a clipped index and are written nowhere)."""
 
     def lowered_by(before, after):
         return jnp.any(after < before, axis=(-2, -1))
@@ -429,9 +443,16 @@ def _unsettled_only(kernel):
     def batched(axis_size, in_batched, distance, free, unsettled):
         distance, free, unsettled = (value if is_batched else jnp.broadcast_to(value, (axis_size,) + value.shape)
                                      for value, is_batched in zip((distance, free, unsettled), in_batched, strict=True))
-        chunk = unsettled_chunk_size(axis_size)
+        if chunks == 1:
+            # The whole batch in place, and the settled fields' old values kept (the planner's are fixed points,
+            # which the round would not change; the select keeps the contract for any field, in the same fusion
+            # as the comparison).
+            relaxed = lax.cond(jnp.any(unsettled), jax.vmap(kernel), lambda value, _: value, distance, free)
+            relaxed = jnp.where(unsettled[:, None, None], relaxed, distance)
+            return (relaxed, lowered_by(distance, relaxed)), (True, True)
+        chunk = -(-axis_size // chunks)
         order = jnp.argsort(~unsettled, stable=True).astype(jnp.int32)
-        order = jnp.concatenate([order, jnp.full(chunk * UNSETTLED_CHUNKS - axis_size, axis_size, jnp.int32)])
+        order = jnp.concatenate([order, jnp.full(chunk * chunks - axis_size, axis_size, jnp.int32)])
         count = jnp.count_nonzero(unsettled).astype(jnp.int32)
 
         def run_chunk(index, carry):
@@ -444,8 +465,8 @@ def _unsettled_only(kernel):
             return (values.at[slots].set(after, mode="drop"),
                     lowered.at[slots].set(lowered_by(before, after), mode="drop"))
 
-        chunks = (count + chunk - 1) // chunk
-        result = lax.fori_loop(0, chunks, run_chunk, (distance, jnp.zeros(axis_size, bool)))
+        active_chunks = (count + chunk - 1) // chunk
+        result = lax.fori_loop(0, active_chunks, run_chunk, (distance, jnp.zeros(axis_size, bool)))
         return result, (True, True)
 
     return one

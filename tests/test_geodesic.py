@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.sparse
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.sparse.csgraph import dijkstra
 
@@ -85,8 +85,8 @@ grid_cases = st.tuples(
 # transposed copy) and of getting the diagonal costs (precomputed or per line): every layout
 # must give the same values.
 LAYOUTS = {
-    "cpu": SweepLayout(batch_minor=True, rows_per_iteration=1, transposed_columns=False, precomputed_costs=True),
-    "gpu": SweepLayout(batch_minor=False, rows_per_iteration=8, transposed_columns=True, precomputed_costs=True),
+    "cpu": geodesic.backend_sweep_layout("cpu"),
+    "gpu": geodesic.backend_sweep_layout("gpu"),
     "blocks of 2": SweepLayout(batch_minor=True, rows_per_iteration=2, transposed_columns=True,
                                precomputed_costs=False),
     "blocks of 5": SweepLayout(batch_minor=False, rows_per_iteration=5, transposed_columns=False,
@@ -213,17 +213,28 @@ def jitted_unsettled(layout, batch_axes):
     return traced_under(function, layout)
 
 
+def test_the_backend_layouts_take_both_ways_through_the_unsettled_kernel():
+    # The tests below run both backends' layouts, so both ways are checked: chunks on the CPU, the whole batch
+    # in place on the GPU.
+    assert geodesic.backend_sweep_layout("cpu").unsettled_chunks > 1
+    assert geodesic.backend_sweep_layout("gpu").unsettled_chunks == 1
+
+
 @pytest.mark.parametrize("layout", BACKEND_LAYOUTS)
 @settings(max_examples=6, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([1, 5, 9]))
-def test_relax_unsettled_cells_relaxes_only_the_unsettled_fields(layout, seed, batch):
-    # In chunks of a quarter of the batch: 5 and 9 leave spare slots in the last chunk, and any
-    # number of unsettled fields (none, some, all) may come.
+@given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([1, 5, 9]), share=st.sampled_from([0.0, 0.5, 1.0]))
+@example(seed=0, batch=5, share=0.5)
+def test_relax_unsettled_cells_relaxes_only_the_unsettled_fields(layout, seed, batch, share):
+    # In chunks of a quarter of the batch on the CPU: 5 and 9 leave spare slots in the last chunk, and
+    # any number of unsettled fields (none, some, all) may come. The "settled" fields here are starts, not
+    # fixed points, so relaxing one (as the GPU's whole-batch round does) must not show.
     rng = np.random.default_rng(seed)
     grids = [random_grid(int(rng.integers(2**31)), (16, 16), 0.3, 2) for _ in range(batch)]
     free = np.stack([grid[0] for grid in grids])
     start = np.stack([np.asarray(geodesic.initial_cells(*grid)) for grid in grids])
-    unsettled = rng.random(batch) < rng.choice([0.0, 0.5, 1.0])
+    unsettled = rng.random(batch) < share
+    if share == 0.5 and batch > 1:
+        unsettled[:2] = (True, False)  # some of each
     relaxed = np.stack([np.asarray(jitted_relax(layout, 1)(start[index], free[index])) for index in range(batch)])
     expected = np.where(unsettled[:, None, None], relaxed, np.where(free, start, np.inf))
     values, lowered = jitted_unsettled(layout, 1)(start, free, unsettled)
