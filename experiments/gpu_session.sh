@@ -154,9 +154,17 @@ train_run() {
   stage "${TRAIN_LIMIT:-240}" python -m jaxcam.train --out "runs/$1" $options --no-progress ${TRAIN_ARGS:-}
   # At most 8 files of 16 MiB (64 MiB in all) come back from $OUT, and a policy is ~13 MB: only the first
   # KEEP_POLICIES runs to finish send theirs (the tables need none; camera_reward_terms.py does).
-  if [ -f "runs/$1/policy.npz" ] && [ "$(ls "$OUT"/*-policy.npz 2>/dev/null | wc -l)" -lt "${KEEP_POLICIES:-4}" ]; then
-    cp "runs/$1/policy.npz" "$OUT/$1-policy.npz"
-  fi
+  # A several-seed run's weights are each seed's, in runs/NAME/seed-<s>/policy.npz ($OUT/NAME-seed-<s>-policy.npz).
+  # (The run's own policy.npz then stacks the seeds' weights: too large to come back.)
+  local policy name policies=("runs/$1/policy.npz")
+  ls runs/"$1"/seed-*/policy.npz >/dev/null 2>&1 && policies=(runs/"$1"/seed-*/policy.npz)
+  for policy in "${policies[@]}"; do
+    [ -f "$policy" ] || continue
+    name=$1-policy.npz; [[ $policy == */seed-* ]] && name=$1-$(basename "$(dirname "$policy")")-policy.npz
+    if [ ! -f "$OUT/$name" ] && [ "$(ls "$OUT"/*-policy.npz 2>/dev/null | wc -l)" -lt "${KEEP_POLICIES:-4}" ]; then
+      cp "$policy" "$OUT/$name"
+    fi
+  done
 }
 for name in $STAGES; do
   in_background run_stage "$name"

@@ -13,7 +13,7 @@ The CPU steps need no GPU and no trained policy (only the small files committed 
   exploration-curve figures, re-rendered from their ``.json`` (no evaluation is re-run);
 - ``expo-tables``: ``python -m experiments.expo_tables --runs experiments/results/runs`` (Tables 1,
   2, 3 with EXPO, motor use, ``all_runs.md``, ``expo_learning_curves.png``);
-- ``partial-curves``: the learning curves of the stopped first H100 run;
+- ``partial-curves``: the learning curves of the stopped H100 runs (``PARTIAL_RUNS``);
 - ``ppo-cartpole``: ``python -m experiments.ppo_cartpole`` into ``build/paper/`` (retrains, a few minutes; needs
   gymnax), then says whether it learned what ``experiments/results/ppo_cartpole.json`` records, seed by seed;
 - ``scene-gallery``, ``rgbd-example``, ``pictures``: the pictures in ``docs/images/``.
@@ -45,7 +45,13 @@ IMAGES = Path("docs/images")
 # Where a step writes what depends on the machine (times, the commit): outside the tracked tree, so that a run of
 # every step leaves `git status` clean.
 SCRATCH = Path("build/paper")
-PARTIAL_RUN = "expo_occant_h100_partial"
+# The stopped GPU runs kept for their first learning signal: directory -> (curves, a label each); a several-seed
+# run's curves are its seeds' directories.
+PARTIAL_RUNS = {
+    "expo_occant_h100_partial": ((".",), ("EXPO + occant (H100, stopped at 688k frames)",)),
+    "expo_occant_3seeds_h100_partial": (("seed-0", "seed-1", "seed-2"),
+                                        ("seed 0 (authors' reward, stopped at 599k frames)", "seed 1", "seed 2")),
+}
 
 
 @dataclass(frozen=True)
@@ -115,11 +121,11 @@ def _partial_curves(results: Path, images: Path) -> None:
     _need("matplotlib", "viz")
     from jaxcam.viz import learning_curves_figure
 
-    run = RESULTS / PARTIAL_RUN
-    (results / PARTIAL_RUN).mkdir(parents=True, exist_ok=True)
-    learning_curves_figure([run], results / PARTIAL_RUN / "learning_curves.png",
-                           labels=["EXPO + occant (H100, stopped at 688k frames)"])
-    print(f"written {results / PARTIAL_RUN / 'learning_curves.png'}")
+    for name, (curves, labels) in PARTIAL_RUNS.items():
+        (results / name).mkdir(parents=True, exist_ok=True)
+        learning_curves_figure([RESULTS / name / curve for curve in curves], results / name / "learning_curves.png",
+                               labels=list(labels))
+        print(f"written {results / name / 'learning_curves.png'}")
 
 
 def _ppo_cartpole(results: Path, images: Path) -> None:
@@ -178,8 +184,8 @@ STEPS = (
     Step("expo-tables", "python -m experiments.expo_tables --runs experiments/results/runs",
          "experiments/results/table1_planners.md, table2_ablations.md, table3_with_expo.md, motor_use.md, "
          "all_runs.md, expo_learning_curves.png", _expo_tables),
-    Step("partial-curves", f"jaxcam.viz.learning_curves_figure on experiments/results/{PARTIAL_RUN}",
-         f"experiments/results/{PARTIAL_RUN}/learning_curves.png", _partial_curves),
+    Step("partial-curves", "jaxcam.viz.learning_curves_figure on experiments/results/{" + ",".join(PARTIAL_RUNS) + "}",
+         ", ".join(f"experiments/results/{name}/learning_curves.png" for name in PARTIAL_RUNS), _partial_curves),
     Step("ppo-cartpole", f"python -m experiments.ppo_cartpole --out {SCRATCH}/ppo_cartpole",
          f"{SCRATCH}/ppo_cartpole.md/.json/.png (checked against experiments/results/ppo_cartpole.json)",
          _ppo_cartpole),
