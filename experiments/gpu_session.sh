@@ -153,7 +153,8 @@ train_run() {
   [ -n "$options" ] || { echo "no run $1 in experiments/expo_runs.txt or experiments/end_to_end_runs.txt"; return; }
   stage "${TRAIN_LIMIT:-240}" python -m jaxcam.train --out "runs/$1" $options --no-progress ${TRAIN_ARGS:-}
   # At most 8 files of 16 MiB (64 MiB in all) come back from $OUT, and a policy is ~13 MB: only the first
-  # KEEP_POLICIES runs to finish send theirs (the tables need none; camera_reward_terms.py does).
+  # KEEP_POLICIES runs to finish send theirs (the tables need none; camera_reward_terms.py does). The authors'
+  # network (GRU 768) weighs 25 MB a seed, over what comes back: such a run is evaluated on the device.
   # A several-seed run's weights are each seed's, in runs/NAME/seed-<s>/policy.npz ($OUT/NAME-seed-<s>-policy.npz).
   # (The run's own policy.npz then stacks the seeds' weights: too large to come back.)
   local policy name policies=("runs/$1/policy.npz")
