@@ -8,7 +8,7 @@ A build whose last round lowered nothing is settled, and the step leaves its rou
 (``geodesic.relax_unsettled_cells``) until it restarts or the goal changes. This runs the step
 ``benchmarks.env`` times (occant planner + heuristic camera, auto-reset) and writes, per bucket, the
 share of envs whose build runs a round at a step (``run_share``: unsettled, restarting or with a new
-goal) and the share of the step's chunks that run (``chunk_share``, with ``geodesic.SweepLayout.unsettled_chunks``
+goal) and the share of the step's chunks that run (``chunk_share``, with ``geodesic.SweepLayout.active_chunks``
 chunks a bucket), over the steps after ``--warmup``. ``heuristic_share`` is the share of envs with an
 unexplored point on the heuristic module's circle: only there can its bounded wavefront decide theta*
 (elsewhere no point is explorable, whatever the distances), which bounds what leaving the wavefront out
@@ -55,11 +55,11 @@ def run_shares(env, wrapped, camera, bucket_params, carry, steps: int):
         for state, params in zip(states, bucket_params, strict=True):
             runs = jax.vmap(step_parts.runs_round, in_axes=(0, None))(state, agent_config)
             count = runs.shape[0]
-            chunk = geodesic.unsettled_chunk_size(count)
+            chunk = geodesic.active_chunk_size(count)
             extent = jax.vmap(wrapped.env.scene_extent, in_axes=(0, None))(state.env, params)
             unexplored = jax.vmap(unexplored_point, in_axes=(0, 0, 0, None))(state.env.global_map, state.env.pose,
                                                                              extent, core)
-            chunks = geodesic.sweep_layout().unsettled_chunks
+            chunks = geodesic.sweep_layout().active_chunks
             shares.append(jnp.stack([runs.mean(), jnp.ceil(runs.sum() / chunk) / chunks, unexplored.mean()]))
         carry, _ = step(bucket_params, carry, key)
         return carry, jnp.stack(shares)

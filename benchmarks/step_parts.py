@@ -8,8 +8,11 @@ Usage::
 The step is the one ``benchmarks.env`` times (occant planner + heuristic camera, auto-reset) on
 the states of a rollout of ``--warmup`` steps. Each part is jitted and vmapped on its own over the
 bucket's envs, on the same states: the move, the depth scan, the mapper, goal visibility, the
-auto-reset swap, the planner (and each of its parts), the heuristic module, the observation crop,
-and the whole step inside a ``lax.scan`` (``full step``). A part that updates state in place (the
+auto-reset swap, the planner (and each of its parts), the heuristic module (and its wavefront for
+every env, which the module leaves out where no circle point is unexplored), the observation crop,
+and the whole step inside a ``lax.scan`` (``full step``; ``full step, nothing left out`` is the same
+step with ``SweepLayout.active_chunks = 0``: every env runs the rounds and the wavefront that
+``geodesic.active_only`` leaves out, the measure of what the two skips save). A part that updates state in place (the
 mapper's box write, the planner's fields) gets its state donated, as in the rollout's scan.
 
 Columns: ``us_per_env_step`` (wall time per env), ``traffic_per_env_step`` (``benchmarks.traffic``:
@@ -18,7 +21,7 @@ counts, in-place updates by their windows) and XLA's own cost analysis (``xla_by
 which counts loops once and in-place scatters whole; see ``benchmarks/traffic.py``). The incremental
 planner's sweep round runs only the chunks of the batch that hold an unsettled build
 (``geodesic.relax_unsettled_cells``), a loop whose trip count the compiled program does not know, so
-the traffic counts one chunk (``SweepLayout.unsettled_chunks``: a quarter of the envs on the CPU, all
+the traffic counts one chunk (``SweepLayout.active_chunks``: a quarter of the envs on the CPU, all
 of them on the GPU); its time is what the step pays, and ``sweep round of every field`` is the round
 without the skip, on the same states. At the default ``--warmup`` of 24 steps, a multiple of
 ``replan_interval``, every env's build restarts at the measured step (the envs start together), so the
@@ -30,6 +33,7 @@ Appends to ``benchmarks/results/step_parts.md`` and ``step_parts.jsonl``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 import warnings
 
@@ -83,12 +87,21 @@ def env_parts(wrapped):
         return heuristic.heuristic_direction(state.env.global_map, state.env.pose, state.upcoming_navigation_action,
                                              core, env.scene_extent(state.env, params))
 
+    def heuristic_every_wavefront(params, state, key):
+        # The module's wavefront for every env, as before it was left out where no circle point is unexplored.
+        _, point_cells = heuristic.circle_points(state.env.pose, core)
+        agent_cell = jnp.floor(state.env.pose.position[::-1] / core.world.cell_size).astype(jnp.int32)
+        block = heuristic._navigable_block(state.env.global_map, agent_cell, point_cells, core,
+                                           env.scene_extent(state.env, params))
+        return heuristic._point_distances(*block, core)
+
     def crop(params, state, key):
         return mapping.network_crop(state.env.global_map, state.env.pose.position, state.env.pose.camera_heading, core)
 
     return {"move (kinematics)": (move, False), "depth scan": (depth, False), "mapper + registration": (mapper, True),
             "goal visibility": (visibility, False), "auto-reset swap": (auto_reset, True),
-            "heuristic module": (heuristic_module, False), "observation crop": (crop, False)}
+            "heuristic module": (heuristic_module, False),
+            "heuristic: wavefront of every env": (heuristic_every_wavefront, False), "observation crop": (crop, False)}
 
 
 def planner_parts(wrapped):
@@ -269,8 +282,10 @@ def measure(writer, name, function, donated, bucket_params, state, key, num_envs
                       compile_seconds=compile_seconds)
 
 
-def full_step(writer, env, camera, bucket_params, carry, num_envs, num_buckets, cells, planner_name, steps: int):
-    """The whole step (camera, env, planner, heuristic, crop) in a donated ``lax.scan`` of ``steps`` steps."""
+def full_step(writer, env, camera, bucket_params, carry, num_envs, num_buckets, cells, planner_name, steps: int,
+              part: str = "full step"):
+    """The whole step (camera, env, planner, heuristic, crop) in a donated ``lax.scan`` of ``steps`` steps, in
+    the sweep layout in force when it is called."""
     step = env_benchmark.step_function(env, camera)
 
     def rollout(params, carry, key):
@@ -282,7 +297,7 @@ def full_step(writer, env, camera, bucket_params, carry, num_envs, num_buckets, 
     traffic /= steps
     xla = bytes_accessed(jax.jit(step, donate_argnums=(1,)), (bucket_params, carry, key))
     seconds = steady_seconds(jitted, (bucket_params, carry, key), True)
-    writer.add(benchmark="step_part", part="full step", planner=planner_name, num_envs=num_envs,
+    writer.add(benchmark="step_part", part=part, planner=planner_name, num_envs=num_envs,
                num_buckets=num_buckets, cells_per_env=cells, us_per_env_step=1e6 * seconds / (num_envs * steps),
                traffic_per_env_step=traffic / num_envs,
                xla_bytes_per_env_step=None if xla is None else xla / num_envs, share_of_step_traffic=1.0,
@@ -305,6 +320,11 @@ def measure_configuration(writer, wrapped, params, num_envs: int, num_buckets: i
     carry, _ = warm(bucket_params, carry, jax.random.PRNGKey(1))
     step_traffic = full_step(writer, env, camera, bucket_params, carry, num_envs, num_buckets, cells, planner_name,
                              steps)
+    # The same step with nothing left out: the settled builds' rounds and the heuristic's wavefront where no
+    # circle point is unexplored run for every env (geodesic.active_only, active_chunks = 0).
+    with geodesic.layout_override(dataclasses.replace(geodesic.sweep_layout(), active_chunks=0)):
+        full_step(writer, env, camera, bucket_params, carry, num_envs, num_buckets, cells, planner_name, steps,
+                  part="full step, nothing left out")
     key = jax.random.PRNGKey(3)
     for name, (function, donated) in {**env_parts(wrapped), **planner_parts(wrapped)}.items():
         measure(writer, name, function, donated, bucket_params, carry[1], key, num_envs, num_buckets, cells,

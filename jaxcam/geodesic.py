@@ -267,15 +267,16 @@ class SweepLayout:
     rows_per_iteration: int  # rows of a ``relax_cells`` sweep updated per loop iteration, as one block
     transposed_columns: bool  # sweep the columns as the rows of a transposed copy (else along axis 1 in place)
     precomputed_costs: bool  # read the packed step grid made once per call (_step_bits; else derive the steps per line)
-    # Chunks ``relax_unsettled_cells`` splits a vmapped batch into, running only those that hold an unsettled
-    # field; 1: the whole batch in place, run when any field is unsettled (no sort, no gather).
-    unsettled_chunks: int = 1
+    # Chunks ``active_only`` splits a vmapped batch into, running only those that hold an active member (the
+    # unsettled builds' sweep, the heuristic's wavefront); 1: the whole batch in place when any is active; 0:
+    # every member always (nothing left out: what the benchmarks compare the skips with).
+    active_chunks: int = 1
 
     def label(self) -> str:
         """How benchmark rows name it."""
         return (f"sweep unroll={self.rows_per_iteration}" + (" transposed" if self.transposed_columns else "")
                 + (" costs" if self.precomputed_costs else "")
-                + (f" chunks={self.unsettled_chunks}" if self.unsettled_chunks != 1 else ""))
+                + (f" chunks={self.active_chunks}" if self.active_chunks != 1 else ""))
 
 
 _LAYOUT_OVERRIDES: list = []
@@ -322,9 +323,9 @@ def backend_sweep_layout(backend: str) -> SweepLayout:
     """The measured layout of ``backend`` (``jax.default_backend()``: "cpu", or any accelerator)."""
     if backend == "cpu":
         return SweepLayout(batch_minor=True, rows_per_iteration=1, transposed_columns=False, precomputed_costs=True,
-                           unsettled_chunks=4)
+                           active_chunks=4)
     return SweepLayout(batch_minor=False, rows_per_iteration=8, transposed_columns=True, precomputed_costs=True,
-                       unsettled_chunks=1)
+                       active_chunks=1)
 
 
 _DISTANCE_CELLS_BATCH_MINOR = _batch_minor(_distance_cells_sweep)
@@ -404,10 +405,63 @@ def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
     return kernel(masked, free)
 
 
-def unsettled_chunk_size(batch_size: int) -> int:
-    """Fields in each chunk ``relax_unsettled_cells`` runs under vmap over ``batch_size`` fields, in the
-    backend's layout (``SweepLayout.unsettled_chunks``)."""
-    return -(-batch_size // sweep_layout().unsettled_chunks)
+def active_chunk_size(batch_size: int) -> int:
+    """Members in each chunk ``active_only`` runs under vmap over ``batch_size`` members, in the
+    backend's layout (``SweepLayout.active_chunks``; 0 runs them all as one)."""
+    return -(-batch_size // max(1, sweep_layout().active_chunks))
+
+
+def active_only(function, inactive):
+    """``(*args, active) -> function(*args)`` where ``active`` (a bool), ``inactive(*args)`` where not,
+    for a ``function`` too costly to run for every member of a vmapped batch.
+
+    Unbatched, a ``lax.cond``. Under ``jax.vmap`` (a branch per member would run both branches for
+    all), ``function`` runs on the active members only: they are sorted first and gathered into
+    the backend's ``SweepLayout.active_chunks`` chunks, and only chunks that hold one run (a chunk's
+    spare slots read a clipped index and are written nowhere). With one chunk nothing is sorted or
+    gathered: the whole batch runs in place when any member is active, and a select keeps the
+    inactive members' ``inactive`` values; with none (0), ``function`` runs for every member and the
+    same select follows. ``inactive`` should be cheap: it runs for every member.
+    """
+
+    @jax.custom_batching.custom_vmap
+    def one(*args_and_active):
+        *args, active = args_and_active
+        return lax.cond(active, function, inactive, *args)
+
+    @one.def_vmap
+    def batched(axis_size, in_batched, *args_and_active):
+        *args, active = (value if is_batched else jnp.broadcast_to(value, (axis_size,) + jnp.shape(value))
+                         for value, is_batched in zip(args_and_active, in_batched, strict=True))
+        fallback = jax.vmap(inactive)(*args)
+        everything_batched = jax.tree_util.tree_map(lambda _: True, fallback)
+        chunks = sweep_layout().active_chunks
+
+        def keep_inactive(computed):
+            return jax.tree_util.tree_map(
+                lambda value, kept: jnp.where(active.reshape((axis_size,) + (1,) * (value.ndim - 1)), value, kept),
+                computed, fallback)
+
+        if chunks == 0:
+            return keep_inactive(jax.vmap(function)(*args)), everything_batched
+        if chunks == 1:
+            computed = lax.cond(jnp.any(active), jax.vmap(function), jax.vmap(inactive), *args)
+            return keep_inactive(computed), everything_batched
+        chunk = -(-axis_size // chunks)
+        order = jnp.argsort(~active, stable=True).astype(jnp.int32)
+        order = jnp.concatenate([order, jnp.full(chunk * chunks - axis_size, axis_size, jnp.int32)])
+        count = jnp.count_nonzero(active).astype(jnp.int32)
+
+        def run_chunk(index, result):
+            slots = lax.dynamic_slice_in_dim(order, index * chunk, chunk)
+            valid = index * chunk + jnp.arange(chunk, dtype=jnp.int32) < count
+            computed = jax.vmap(function)(*(jnp.take(value, slots, axis=0, mode="clip") for value in args))
+            slots = jnp.where(valid, slots, axis_size)  # spare slots write nowhere
+            return jax.tree_util.tree_map(lambda kept, value: kept.at[slots].set(value, mode="drop"), result, computed)
+
+        return lax.fori_loop(0, (count + chunk - 1) // chunk, run_chunk, fallback), everything_batched
+
+    return one
 
 
 def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple[jax.Array, jax.Array]:
@@ -417,59 +471,20 @@ def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple
     A field the last call did not lower is a fixed point of the relaxation on that call's ``free``,
     and it stays one on any ``free`` that has lost cells since (its values bound every remaining
     edge), so leaving it out gives the same values, bit for bit, as relaxing it. Under ``jax.vmap``
-    the unsettled fields of the batch are gathered into ``SweepLayout.unsettled_chunks`` chunks
-    and only chunks that hold one run (with one chunk, the whole batch runs in place when any
-    field is unsettled): the anytime planner's fields settle in 2-4 of their 8 rounds
+    only the unsettled fields run (``active_only``: in chunks on the CPU, the whole batch when any
+    is unsettled on the GPU): the anytime planner's fields settle in 2-4 of their 8 rounds
     (docs/design/geodesic.md), so most of the rounds it paid for changed nothing.
     """
     kernel, masked, free = _rounds_kernel(distance_cells, free, rounds)
-    return _unsettled_only(kernel, sweep_layout().unsettled_chunks)(masked, free, jnp.asarray(unsettled, dtype=bool))
 
+    def relaxed(distance, free):
+        after = kernel(distance, free)
+        return after, jnp.any(after < distance)
 
-def _unsettled_only(kernel, chunks: int):
-    """``(distance, free, unsettled) -> (distance, lowered)``: ``kernel`` run where ``unsettled``; under
-    ``jax.vmap`` on the unsettled fields only, one of ``chunks`` chunks of the batch at a time (active
-    ones first, in order; a chunk's spare slots read a clipped index and are written nowhere)."""
+    def left_out(distance, free):
+        return distance, jnp.zeros((), bool)
 
-    def lowered_by(before, after):
-        return jnp.any(after < before, axis=(-2, -1))
-
-    @jax.custom_batching.custom_vmap
-    def one(distance, free, unsettled):
-        relaxed = lax.cond(unsettled, kernel, lambda value, _: value, distance, free)
-        return relaxed, lowered_by(distance, relaxed)
-
-    @one.def_vmap
-    def batched(axis_size, in_batched, distance, free, unsettled):
-        distance, free, unsettled = (value if is_batched else jnp.broadcast_to(value, (axis_size,) + value.shape)
-                                     for value, is_batched in zip((distance, free, unsettled), in_batched, strict=True))
-        if chunks == 1:
-            # The whole batch in place, and the settled fields' old values kept (the planner's are fixed points,
-            # which the round would not change; the select keeps the contract for any field, in the same fusion
-            # as the comparison).
-            relaxed = lax.cond(jnp.any(unsettled), jax.vmap(kernel), lambda value, _: value, distance, free)
-            relaxed = jnp.where(unsettled[:, None, None], relaxed, distance)
-            return (relaxed, lowered_by(distance, relaxed)), (True, True)
-        chunk = -(-axis_size // chunks)
-        order = jnp.argsort(~unsettled, stable=True).astype(jnp.int32)
-        order = jnp.concatenate([order, jnp.full(chunk * chunks - axis_size, axis_size, jnp.int32)])
-        count = jnp.count_nonzero(unsettled).astype(jnp.int32)
-
-        def run_chunk(index, carry):
-            values, lowered = carry
-            slots = lax.dynamic_slice_in_dim(order, index * chunk, chunk)
-            valid = index * chunk + jnp.arange(chunk, dtype=jnp.int32) < count
-            before = jnp.take(values, slots, axis=0, mode="clip")
-            after = jax.vmap(kernel)(before, jnp.take(free, slots, axis=0, mode="clip"))
-            slots = jnp.where(valid, slots, axis_size)  # spare slots write nowhere
-            return (values.at[slots].set(after, mode="drop"),
-                    lowered.at[slots].set(lowered_by(before, after), mode="drop"))
-
-        active_chunks = (count + chunk - 1) // chunk
-        result = lax.fori_loop(0, active_chunks, run_chunk, (distance, jnp.zeros(axis_size, bool)))
-        return result, (True, True)
-
-    return one
+    return active_only(relaxed, left_out)(masked, free, jnp.asarray(unsettled, dtype=bool))
 
 
 def relax_window(distance, free, rounds: int) -> jax.Array:

@@ -19,7 +19,8 @@ step (paper Eq. 1 as the reference code computes it; ``jaxcam.rewards.heuristic_
 
 The geodesic distances need only the window of cells within gamma of the agent: the bounded
 wavefront (``geodesic.bounded_distance_field``, R = ceil(gamma / cell) relaxations) on the
-built map of that window alone.
+built map of that window alone, and only when some circle point is unexplored (otherwise no
+point can be explorable; under vmap ``geodesic.active_only`` runs it for those envs alone).
 
 The networks receive theta* relative to the camera, discretised: ``relative_bin`` is
 floor((theta* - camera angle, wrapped to [0, 2 pi)) / (2 pi / direction_bins)), i.e. with the
@@ -50,7 +51,9 @@ class HeuristicResult:
     relative_bin: int32[] in [0, direction_bins): theta* relative to the camera, discretised.
     explorable: bool[K] per point (i = 0 at the camera direction, counter-clockwise).
     point_distances: float32[K] geodesic distance (m) from the agent on the built map; +inf
-        where unreachable or at least gamma away (only distances below gamma are computed).
+        where unreachable or at least gamma away (only distances below gamma are computed), and
+        at every point when none is unexplored (then nothing is explorable, and the wavefront is
+        left out).
     point_angles: float32[K] world angle (radians, in [0, 2 pi)) of each point.
     target_point: float32[2] world (x, y) metres of theta*'s point, ``radius`` from the agent.
     """
@@ -104,9 +107,9 @@ def _check_inputs(global_map) -> None:
         )
 
 
-def _distance_window(global_map, agent_cell, point_cells, config: CoreConfig, extent):
-    """(window float32[2R+1, 2R+1] metres, origin int32[2]): geodesic distance from the agent's
-    cell on the built map, exact below R cells (``geodesic.bounded_distance_field``).
+def _navigable_block(global_map, agent_cell, point_cells, config: CoreConfig, extent):
+    """(free bool[size, size], the agent's cell in it, the circle points' cells in it int32[K, 2]):
+    the cells of the built map around the agent that the heuristic's wavefront may cross.
 
     Only a block of R + margin cells around the agent is read and turned into the navigable
     cells, so the cost does not grow with the grid. As in the reference (``planner/test.py``)
@@ -152,11 +155,19 @@ def _distance_window(global_map, agent_cell, point_cells, config: CoreConfig, ex
         near_col = jnp.abs(offsets[None, :] - local_points[:, 1:]) <= patch
         free = free | (jnp.any(near_row[:, :, None] & near_col[:, None, :], axis=0) & in_scene)
     free = free | is_agent
-    stride = config.heuristic.distance_stride
+    return free, local_agent, point_cells - origin
+
+
+def _point_distances(free, local_agent, local_points, config: CoreConfig):
+    """float32[K]: the geodesic distance (m) from the agent to each circle point on the block ``free``,
+    exact below R cells (``geodesic.bounded_distance_field``), +inf beyond."""
+    world = config.world
+    radius, stride = radius_cells(config), config.heuristic.distance_stride
     if stride == 1:
-        window, local_origin = geodesic.bounded_distance_field(free, local_agent, radius, world.cell_size)
-        return window, local_origin + origin
-    return _coarse_distance_window(free, local_agent, radius, stride, world.cell_size), origin
+        window, window_origin = geodesic.bounded_distance_field(free, local_agent, radius, world.cell_size)
+    else:
+        window, window_origin = _coarse_distance_window(free, local_agent, radius, stride, world.cell_size), 0
+    return geodesic.lookup_window(window, window_origin, local_points).astype(jnp.float32)
 
 
 def _coarse_distance_window(free, local_agent, radius: int, stride: int, cell_size: float):
@@ -225,9 +236,6 @@ def heuristic_direction(global_map, pose, upcoming_navigation_action, config: Co
 
     extent = jnp.asarray((height, width) if extent is None else extent, jnp.int32)
     agent_cell = jnp.floor(position[::-1] / cell_size).astype(jnp.int32)
-    window, window_origin = _distance_window(global_map, agent_cell, point_cells, config, extent)
-    distances = geodesic.lookup_window(window, window_origin, point_cells)
-
     inside = (
         (point_cells[:, 0] >= 0)
         & (point_cells[:, 0] < extent[0])
@@ -236,6 +244,13 @@ def heuristic_direction(global_map, pose, upcoming_navigation_action, config: Co
     )
     flat = jnp.where(inside, point_cells[:, 0] * width + point_cells[:, 1], 0)
     unexplored = inside & (global_map.reshape(-1)[flat] == 0)
+
+    # The wavefront only where a point is unexplored: elsewhere no point can be explorable whatever its
+    # distance (34-41 % of the envs at a step of training, benchmarks/results/settled.md).
+    block = _navigable_block(global_map, agent_cell, point_cells, config, extent)
+    distances = geodesic.active_only(
+        lambda *block: _point_distances(*block, config),
+        lambda *block: jnp.full(points, jnp.inf, jnp.float32))(*block, jnp.any(unexplored))
     explorable = unexplored & (distances < heuristic_config.gamma)
 
     order = jnp.asarray(search_order(points))
@@ -263,7 +278,7 @@ def heuristic_direction(global_map, pose, upcoming_navigation_action, config: Co
         theta_star=theta_star,
         relative_bin=relative_bin,
         explorable=explorable,
-        point_distances=distances.astype(jnp.float32),
+        point_distances=distances,
         point_angles=_wrap_angle(point_angles),
         target_point=target_point.astype(jnp.float32),
     )

@@ -6,6 +6,7 @@ picks (``geodesic.sweep_layout``) and the bounded kernel's float32 fallback run 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import math
 from unittest import mock
@@ -93,6 +94,8 @@ LAYOUTS = {
                                precomputed_costs=False),
     "blocks of 64": SweepLayout(batch_minor=True, rows_per_iteration=64, transposed_columns=False,
                                 precomputed_costs=True),
+    # Nothing left out (the benchmarks' comparison for the skips of geodesic.active_only).
+    "every member": dataclasses.replace(geodesic.backend_sweep_layout("cpu"), active_chunks=0),
 }
 BACKEND_LAYOUTS = ("cpu", "gpu")
 # The bounded kernel computes in int16 fixed point up to R = 190 and in float32 beyond.
@@ -216,11 +219,11 @@ def jitted_unsettled(layout, batch_axes):
 def test_the_backend_layouts_take_both_ways_through_the_unsettled_kernel():
     # The tests below run both backends' layouts, so both ways are checked: chunks on the CPU, the whole batch
     # in place on the GPU.
-    assert geodesic.backend_sweep_layout("cpu").unsettled_chunks > 1
-    assert geodesic.backend_sweep_layout("gpu").unsettled_chunks == 1
+    assert geodesic.backend_sweep_layout("cpu").active_chunks > 1
+    assert geodesic.backend_sweep_layout("gpu").active_chunks == 1
 
 
-@pytest.mark.parametrize("layout", BACKEND_LAYOUTS)
+@pytest.mark.parametrize("layout", (*BACKEND_LAYOUTS, "every member"))
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([1, 5, 9]), share=st.sampled_from([0.0, 0.5, 1.0]))
 @example(seed=0, batch=5, share=0.5)

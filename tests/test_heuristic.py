@@ -189,6 +189,8 @@ def test_distances_match_the_full_grid_kernel_and_the_bin_matches_theta(seed, co
     field = np.asarray(_distance_field(jnp.asarray(free), jnp.asarray(sources), CELL))
     expected = field[cells[:, 1], cells[:, 0]]
     got = np.asarray(result.point_distances)
+    if not (global_map[cells[:, 1], cells[:, 0]] == UNEXPLORED).any():
+        expected = np.full_like(expected, np.inf)  # nothing to look at: the wavefront is left out
     below = expected < CONFIG.heuristic.gamma - 1e-4
     np.testing.assert_allclose(got[below], expected[below], rtol=1e-4)
     assert (~np.isfinite(got[~below]) | (got[~below] >= CONFIG.heuristic.gamma - 1e-4)).all()
@@ -205,6 +207,19 @@ def test_distances_match_the_full_grid_kernel_and_the_bin_matches_theta(seed, co
         assert degrees(result.theta_star) == (body * 30 + shift) % 360
 
 
+def test_an_explored_circle_leaves_the_wavefront_out():
+    # Every circle point explored (an open, known room): nothing is explorable whatever the distances, so
+    # they are not computed (+inf); one unexplored point brings them back.
+    room = np.full((SIZE, SIZE), FREE, np.uint8)
+    result = run(room, camera_heading=0)
+    assert not np.asarray(result.explorable).any() and np.isinf(np.asarray(result.point_distances)).all()
+    point_cells = np.asarray(heuristic.circle_points(Pose.create(jnp.asarray(AGENT, jnp.float32), 0, 0), CONFIG)[1])
+    room[tuple(point_cells[4])] = UNEXPLORED
+    result = run(room, camera_heading=0)
+    np.testing.assert_array_equal(np.asarray(result.explorable), np.arange(8) == 4)
+    np.testing.assert_allclose(np.asarray(result.point_distances), 2.4, atol=CELL)
+
+
 def test_user_errors_and_empty_result():
     with pytest.raises(ValueError, match="2-D"):
         run(np.zeros((2, SIZE, SIZE), np.uint8), 0)
@@ -217,9 +232,15 @@ def test_user_errors_and_empty_result():
     )
 
 
-def test_traces_once_and_vmap_matches_loop():
+@pytest.mark.parametrize("backend", ["cpu", "gpu"])
+def test_traces_once_and_vmap_matches_loop(backend):
+    # Maps 1 and 3 are explored (no unexplored cell): the batch mixes envs that run the wavefront with envs
+    # that leave it out (geodesic.active_only, in the backend's layout: chunks on the CPU, the whole batch
+    # in place on the GPU).
     rng = np.random.default_rng(5)
-    maps = jnp.asarray(rng.choice(np.array([0, 1, 2], np.uint8), size=(4, 100, 110), p=[0.6, 0.3, 0.1]))
+    maps = rng.choice(np.array([0, 1, 2], np.uint8), size=(4, 100, 110), p=[0.6, 0.3, 0.1])
+    maps[[1, 3]] = np.where(maps[[1, 3]] == 0, 1, maps[[1, 3]])
+    maps = jnp.asarray(maps)
     poses = Pose(
         position=jnp.asarray(rng.uniform(1.0, 7.0, (4, 2)), jnp.float32),
         body_heading=jnp.asarray([0, 3, 7, 11], jnp.int32),
@@ -232,7 +253,10 @@ def test_traces_once_and_vmap_matches_loop():
 
     chex.clear_trace_counter()
     single = jax.jit(chex.assert_max_traces(direction, n=1))
-    batched = jax.jit(jax.vmap(direction))(maps, poses, actions)
+    with geodesic.layout_override(geodesic.backend_sweep_layout(backend)):
+        batched = jax.jit(jax.vmap(direction))(maps, poses, actions)
+    assert np.isinf(np.asarray(batched.point_distances)[[1, 3]]).all()
+    assert np.isfinite(np.asarray(batched.point_distances)[[0, 2]]).any()
     for index in range(4):
         one = single(maps[index], jax.tree.map(lambda x, i=index: x[i], poses), actions[index])
         for got, expected in zip(jax.tree.leaves(one), jax.tree.leaves(batched), strict=True):
