@@ -37,10 +37,7 @@ COLUMNS = ["benchmark", "planner", "num_envs", "bucket", "bucket_envs", "grid", 
 def unexplored_point(global_map, pose, extent, core):
     """Whether a point of the heuristic module's circle lies on an unexplored cell of the scene."""
     _, cells = heuristic.circle_points(pose, core)
-    inside = jnp.all((cells >= 0) & (cells < extent), axis=1)
-    clipped = jnp.clip(cells, 0, jnp.array(global_map.shape, jnp.int32) - 1)
-    known = global_map[clipped[:, 0], clipped[:, 1]]
-    return jnp.any(inside & (known == 0))
+    return jnp.any(heuristic.unexplored_points(global_map, cells, extent))
 
 
 def run_shares(env, wrapped, camera, bucket_params, carry, steps: int):

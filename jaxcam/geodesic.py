@@ -447,7 +447,7 @@ def active_only(function, inactive):
         if chunks == 1:
             computed = lax.cond(jnp.any(active), jax.vmap(function), jax.vmap(inactive), *args)
             return keep_inactive(computed), everything_batched
-        chunk = -(-axis_size // chunks)
+        chunk = active_chunk_size(axis_size)
         order = jnp.argsort(~active, stable=True).astype(jnp.int32)
         order = jnp.concatenate([order, jnp.full(chunk * chunks - axis_size, axis_size, jnp.int32)])
         count = jnp.count_nonzero(active).astype(jnp.int32)

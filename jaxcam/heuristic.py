@@ -208,6 +208,20 @@ def circle_points(pose, config: CoreConfig):
     return point_angles, jnp.floor(point_positions[:, ::-1] / world.cell_size).astype(jnp.int32)
 
 
+def unexplored_points(global_map, point_cells, extent):
+    """bool[K]: whether each circle point (``circle_points``' cells) lies on an unexplored cell of the
+    scene (inside its ``extent``, int32[2] rows and cols)."""
+    width = global_map.shape[1]
+    inside = (
+        (point_cells[:, 0] >= 0)
+        & (point_cells[:, 0] < extent[0])
+        & (point_cells[:, 1] >= 0)
+        & (point_cells[:, 1] < extent[1])
+    )
+    flat = jnp.where(inside, point_cells[:, 0] * width + point_cells[:, 1], 0)
+    return inside & (global_map.reshape(-1)[flat] == 0)
+
+
 def heuristic_direction(global_map, pose, upcoming_navigation_action, config: CoreConfig,
                         extent=None) -> HeuristicResult:
     """theta* for one environment (paper Alg. 1).
@@ -236,14 +250,7 @@ def heuristic_direction(global_map, pose, upcoming_navigation_action, config: Co
 
     extent = jnp.asarray((height, width) if extent is None else extent, jnp.int32)
     agent_cell = jnp.floor(position[::-1] / cell_size).astype(jnp.int32)
-    inside = (
-        (point_cells[:, 0] >= 0)
-        & (point_cells[:, 0] < extent[0])
-        & (point_cells[:, 1] >= 0)
-        & (point_cells[:, 1] < extent[1])
-    )
-    flat = jnp.where(inside, point_cells[:, 0] * width + point_cells[:, 1], 0)
-    unexplored = inside & (global_map.reshape(-1)[flat] == 0)
+    unexplored = unexplored_points(global_map, point_cells, extent)
 
     # The wavefront only where a point is unexplored: elsewhere no point can be explorable whatever its
     # distance (34-41 % of the envs at a step of training, benchmarks/results/settled.md).
