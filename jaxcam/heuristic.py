@@ -41,6 +41,7 @@ from jax import lax
 
 from jaxcam import geodesic, kinematics
 from jaxcam.config import CoreConfig
+from jaxcam.grid import window_indices
 
 
 @struct.dataclass
@@ -139,20 +140,19 @@ def _navigable_block(global_map, agent_cell, point_cells, config: CoreConfig, ex
     origin = jnp.clip(agent_cell - (radius + margin), 0, jnp.array([height - size, width - size], jnp.int32))
     block = lax.dynamic_slice(global_map, (origin[0], origin[1]), (size, size))
     # Past the scene's extent is off the grid (occupied), however much padding the bank has.
-    offsets = jnp.arange(size, dtype=jnp.int32)
-    in_scene = ((origin[0] + offsets) < extent[0])[:, None] & ((origin[1] + offsets) < extent[1])[None, :]
+    rows, cols = window_indices(origin[0], size, height), window_indices(origin[1], size, width)
+    in_scene = (rows < extent[0])[:, None] & (cols < extent[1])[None, :]
     block = jnp.where(in_scene, block, jnp.uint8(2))
     local_agent = agent_cell - origin
-    is_agent = (jnp.arange(size)[:, None] == local_agent[0]) & (jnp.arange(size)[None, :] == local_agent[1])
+    is_agent = (rows == agent_cell[0])[:, None] & (cols == agent_cell[1])[None, :]
     if config.heuristic.inflate_obstacles:
         free = geodesic.built_map_free(block, world.agent_radius, world.cell_size)
     else:
         free = block != 2
     patch = config.heuristic.target_free_cells
     if patch:
-        local_points = point_cells - origin
-        near_row = jnp.abs(offsets[None, :] - local_points[:, :1]) <= patch  # [K, size]
-        near_col = jnp.abs(offsets[None, :] - local_points[:, 1:]) <= patch
+        near_row = jnp.abs(rows[None, :] - point_cells[:, :1]) <= patch  # [K, size]
+        near_col = jnp.abs(cols[None, :] - point_cells[:, 1:]) <= patch
         free = free | (jnp.any(near_row[:, :, None] & near_col[:, None, :], axis=0) & in_scene)
     free = free | is_agent
     return free, local_agent, point_cells - origin

@@ -197,3 +197,18 @@ def test_bad_grids_are_refused():
         grid.inflate_obstacles(np.zeros((3, 3), bool), -0.1, 0.08)
     with pytest.raises(ValueError, match="cell_size"):
         grid.inflate_obstacles_numpy(np.zeros((3, 3), bool), 0.1, 0.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 12), st.integers(1, 12))
+def test_window_indices_are_start_plus_arange_inside_the_axis(start, count):
+    """window_indices is start + arange(count) for a window inside the axis, vmapped as well, and a
+    start past the axis' end is clamped the way lax.dynamic_slice clamps."""
+    length = 12
+    inside = min(start, length - count)
+    np.testing.assert_array_equal(np.asarray(grid.window_indices(inside, count, length)), inside + np.arange(count))
+    np.testing.assert_array_equal(np.asarray(grid.window_indices(start, count, length)),
+                                  min(start, length - count) + np.arange(count))
+    starts = jnp.array([0, inside, length - count], jnp.int32)
+    batched = jax.vmap(lambda first: grid.window_indices(first, count, length))(starts)
+    np.testing.assert_array_equal(np.asarray(batched), np.asarray(starts)[:, None] + np.arange(count))

@@ -53,7 +53,7 @@ from jaxcam import geodesic
 from jaxcam.agents import planners
 from jaxcam.agents.planners import LOCAL_RADIUS, NO_GOAL
 from jaxcam.config import AgentConfig
-from jaxcam.grid import inflation_offsets
+from jaxcam.grid import inflation_offsets, window_indices
 from jaxcam.kinematics import position_cell
 
 # Bits of a planning cell in ``blocks``.
@@ -139,8 +139,8 @@ def derive(global_map, marks, tag, start, shape, extent, agent_cell, goal_cell, 
     valid = (marks_window >> TAG_SHIFT).astype(jnp.int32) == tag
     bumped = valid & ((marks_window & BUMPED) != 0)
     visited = valid & ((marks_window & VISITED) != 0)
-    rows = start[0] + jnp.arange(rows_count, dtype=jnp.int32)[:, None]
-    cols = start[1] + jnp.arange(cols_count, dtype=jnp.int32)[None, :]
+    rows = window_indices(start[0], rows_count, global_map.shape[0])[:, None]
+    cols = window_indices(start[1], cols_count, global_map.shape[1])[None, :]
     known = jnp.where(bumped | (rows >= extent[0]) | (cols >= extent[1]), jnp.uint8(2), known)
     occupied = known == 2
     unexplored = (known == 0) & ~visited
@@ -220,8 +220,8 @@ def update_marks(marks, tag, pose, collided, scene_occupancy, agent_config: Agen
     first = jnp.clip(agent_cell - reach, 0, jnp.array([height - size[0], width - size[1]], jnp.int32))
     current = lax.dynamic_slice(marks, (first[0], first[1]), size)
     kept = jnp.where((current >> TAG_SHIFT).astype(jnp.int32) == tag, current & (VISITED | BUMPED), 0)
-    rows = (first[0] + jnp.arange(size[0], dtype=jnp.int32)).astype(jnp.float32)[:, None]
-    cols = (first[1] + jnp.arange(size[1], dtype=jnp.int32)).astype(jnp.float32)[None, :]
+    rows = window_indices(first[0], size[0], height).astype(jnp.float32)[:, None]
+    cols = window_indices(first[1], size[1], width).astype(jnp.float32)[None, :]
     cell = world.cell_size
     row_gap, col_gap = (rows + 0.5) * cell - pose.position[1], (cols + 0.5) * cell - pose.position[0]
     near = row_gap * row_gap + col_gap * col_gap <= agent_config.visited_radius * agent_config.visited_radius
@@ -274,14 +274,19 @@ def update_blocks(blocks, frontier_blocks, wanted_first, count, derive_at, strid
     old = lax.dynamic_slice(blocks, (first[0], first[1]), size)
 
     def exact(axis):
-        local = jnp.arange(size[axis])
+        # In terms of the window's own (static) and the grid's indices: first == 0 where they agree.
+        local = jnp.arange(size[axis], dtype=jnp.int32)
         last = height if axis == 0 else width
-        return (((local >= ring) | (first[axis] == 0))
-                & ((local < size[axis] - ring) | (first[axis] + size[axis] == last)))
+        grid_index = window_indices(first[axis], size[axis], last)
+        return (((local >= ring) | (grid_index == local))
+                & ((local < size[axis] - ring) | (grid_index - local + size[axis] == last)))
 
     new = jnp.where(exact(0)[:, None] & exact(1)[None, :], block_bits(derived, stride), old)
-    change = (jnp.count_nonzero(new & FRONTIER) - jnp.count_nonzero(old & FRONTIER)).astype(jnp.int32)
-    return lax.dynamic_update_slice(blocks, new, (first[0], first[1])), frontier_blocks + change, derived, first
+    blocks = lax.dynamic_update_slice(blocks, new, (first[0], first[1]))
+    # Counted on the written window read back: counted on ``new``, XLA computed every mask a second time.
+    written = lax.dynamic_slice(blocks, (first[0], first[1]), size)
+    change = (jnp.count_nonzero(written & FRONTIER) - jnp.count_nonzero(old & FRONTIER)).astype(jnp.int32)
+    return blocks, frontier_blocks + change, derived, first
 
 
 def box_blocks(box_shape, stride: int, world) -> tuple[int, int]:
@@ -398,8 +403,8 @@ def plan(
         path_cells = window_field[LOCAL_RADIUS, LOCAL_RADIUS]
     else:
         fine_frontiers = jnp.where(any_frontier, near.frontier_goal, near.open_goal)
-        near_rows = near_first[0] * stride + jnp.arange(near.navigable.shape[0])
-        near_cols = near_first[1] * stride + jnp.arange(near.navigable.shape[1])
+        near_rows = window_indices(near_first[0] * stride, near.navigable.shape[0], shape[0])
+        near_cols = window_indices(near_first[1] * stride, near.navigable.shape[1], shape[1])
         fine_goal = (near_rows == goal_cell[0])[:, None] & (near_cols == goal_cell[1])[None, :]
         fine_sources = jnp.where(following_goal == NO_GOAL, fine_frontiers, fine_goal) & near.navigable_goal
         coarse = geodesic.centred_window(following, planning_cell - following_origin,
