@@ -10,6 +10,7 @@ shape and a jitted kernel would recompile for each one). Tests check that the tw
   computed from the two numbers; for 0.10 m and 0.08 m cells it is the 3x3 block.
 - ``window_indices``: the grid indices of a window along one axis, read out of an ``arange``
   rather than added to its start (the XLA-on-CPU trap it avoids is in its docstring).
+- ``coarse_cells``: floor division of cell indices by a planning stride, a shift where it can be.
 - ``largest_component``: the largest connected set of free cells under the geodesic kernel's
   neighbour rule (8-connected, a diagonal step needs both orthogonal neighbours free). Under
   that rule a diagonal step is only allowed where the two-step orthogonal detour exists, so
@@ -59,14 +60,25 @@ def inflation_offsets(agent_radius: float, cell_size: float) -> tuple[tuple[int,
 def window_indices(start, count: int, length: int) -> jax.Array:
     """int32[count]: ``start + arange(count)``, the indices of a window of ``count`` cells that starts at
     ``start`` on an axis of ``length`` cells (the window inside the axis, ``0 <= start <= length - count``;
-    a start past that is clamped, as ``lax.dynamic_slice`` clamps).
+    a start past that is clamped, as ``lax.dynamic_slice`` clamps; a window longer than the axis starts at 0).
 
     The indices are sliced out of ``arange(length)`` rather than added to ``start``: under vmap that makes
     them one small array of their own, where XLA on the CPU otherwise fuses the arithmetic that made
     ``start`` (clips, floor divisions, a few dozen scalar operations) into every element of every mask
     that compares against ``start + arange``: the incremental planner's masks of a 72 x 72 window took
     118 us an env instead of 56 (docs/design/performance.md, "Per-env scalars in CPU fusions")."""
-    return lax.dynamic_slice(jnp.arange(length, dtype=jnp.int32), (jnp.asarray(start, jnp.int32),), (count,))
+    indices = jnp.arange(max(length, count), dtype=jnp.int32)
+    return lax.dynamic_slice(indices, (jnp.asarray(start, jnp.int32),), (count,))
+
+
+def coarse_cells(cells, stride: int) -> jax.Array:
+    """int32 ``cells // stride`` (floor division, negative cells included): the block of ``stride`` x
+    ``stride`` cells a cell lies in. A power-of-two stride is an arithmetic shift: XLA's floor division
+    is some 15 integer operations, which a CPU fusion recomputes in every element that reads the result."""
+    cells = jnp.asarray(cells, jnp.int32)
+    if stride & (stride - 1) == 0:
+        return lax.shift_right_arithmetic(cells, jnp.int32(stride.bit_length() - 1))
+    return cells // stride
 
 
 def _inflate(occupancy, agent_radius: float, cell_size: float, xp):

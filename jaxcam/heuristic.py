@@ -41,7 +41,7 @@ from jax import lax
 
 from jaxcam import geodesic, kinematics
 from jaxcam.config import CoreConfig
-from jaxcam.grid import window_indices
+from jaxcam.grid import coarse_cells, window_indices
 
 
 @struct.dataclass
@@ -179,7 +179,7 @@ def _coarse_distance_window(free, local_agent, radius: int, stride: int, cell_si
     coarse_size = -(-size // stride)
     padded = jnp.pad(free, ((0, coarse_size * stride - size),) * 2, constant_values=False)
     coarse = padded.reshape(coarse_size, stride, coarse_size, stride).all(axis=(1, 3))
-    agent_block = local_agent // stride
+    agent_block = coarse_cells(local_agent, stride)
     indices = jnp.arange(coarse_size)
     is_agent = (indices[:, None] == agent_block[0]) & (indices[None, :] == agent_block[1])
     coarse_radius = -(-radius // stride)

@@ -57,6 +57,7 @@ import numpy as np
 from jax import lax
 
 from jaxcam.config import MAPPERS, CoreConfig, MapConfig, SensorConfig, WorldConfig
+from jaxcam.grid import window_indices
 
 UNEXPLORED = 0
 FREE = 1
@@ -248,8 +249,9 @@ def _camera_box(
     position_cells = jnp.asarray(position, jnp.float32) / jnp.float32(cell_size)  # (x, y)
     heading = jnp.mod(jnp.asarray(camera_heading, jnp.int32), config.world.heading_count)
     origin = box_origin(grid_shape, position, camera_heading, config)
-    x = (origin[1] + 0.5 - position_cells[0]) + jnp.arange(box_cols, dtype=jnp.float32)  # [cols]
-    y = (origin[0] + 0.5 - position_cells[1]) + jnp.arange(box_rows, dtype=jnp.float32)  # [rows]
+    # The cells' own indices (grid.window_indices: not the origin's arithmetic again in every cell).
+    x = window_indices(origin[1], box_cols, grid_shape[1]).astype(jnp.float32) + (0.5 - position_cells[0])  # [cols]
+    y = window_indices(origin[0], box_rows, grid_shape[0]).astype(jnp.float32) + (0.5 - position_cells[1])  # [rows]
     cos, sin = jnp.asarray(heading_unit_vectors(config.world))[heading]
     forward = x[None, :] * cos + y[:, None] * sin
     lateral = y[:, None] * cos - x[None, :] * sin

@@ -212,3 +212,9 @@ def test_window_indices_are_start_plus_arange_inside_the_axis(start, count):
     starts = jnp.array([0, inside, length - count], jnp.int32)
     batched = jax.vmap(lambda first: grid.window_indices(first, count, length))(starts)
     np.testing.assert_array_equal(np.asarray(batched), np.asarray(starts)[:, None] + np.arange(count))
+
+
+@pytest.mark.parametrize("stride", [1, 2, 3, 4, 8])
+def test_coarse_cells_is_floor_division(stride):
+    cells = jnp.arange(-20, 21, dtype=jnp.int32)
+    np.testing.assert_array_equal(np.asarray(grid.coarse_cells(cells, stride)), np.arange(-20, 21) // stride)

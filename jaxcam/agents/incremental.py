@@ -53,7 +53,7 @@ from jaxcam import geodesic
 from jaxcam.agents import planners
 from jaxcam.agents.planners import LOCAL_RADIUS, NO_GOAL
 from jaxcam.config import AgentConfig
-from jaxcam.grid import inflation_offsets, window_indices
+from jaxcam.grid import coarse_cells, inflation_offsets, window_indices
 from jaxcam.kinematics import position_cell
 
 # Bits of a planning cell in ``blocks``.
@@ -337,7 +337,7 @@ def plan(
                          f"{stride}, got {shape}; banks round their grids to 8 cells")
     planning = planners.planning_shape(shape, stride)
     agent_cell = position_cell(pose.position, world.cell_size, shape)
-    planning_cell = agent_cell // stride
+    planning_cell = coarse_cells(agent_cell, stride)
     goal_cell = episodes.goal_cells[episode_index, goal_index]
     extent = jnp.asarray(scene_extent, jnp.int32)
 
@@ -354,18 +354,20 @@ def plan(
     _, inflation_reach = _inflation(world)
     margin = max(inflation_reach, 1)
     for origin in box_origins:
-        blocks, frontier_blocks, _, _ = update_blocks(blocks, frontier_blocks, (origin - margin) // stride,
+        blocks, frontier_blocks, _, _ = update_blocks(blocks, frontier_blocks, coarse_cells(origin - margin, stride),
                                                       box_blocks(box_shape, stride, world), derive_at, stride, world)
     reach = agent_reach(agent_config, world)
     agent_count = (2 * reach // stride + 2,) * 2
-    blocks, frontier_blocks, near, near_first = update_blocks(blocks, frontier_blocks, (agent_cell - reach) // stride,
+    blocks, frontier_blocks, near, near_first = update_blocks(blocks, frontier_blocks,
+                                                              coarse_cells(agent_cell - reach, stride),
                                                               agent_count, derive_at, stride, world)
     at_goal = goal_masks(derive_at, goal_cell, shape, world)
 
     # plan()'s sources on the planning grid: the goal cell stays free (and a source) under an inflated
     # obstacle, so its planning cell takes the goal cell's own masks too.
-    goal_block = ((jnp.arange(planning[0]) == goal_cell[0] // stride)[:, None]
-                  & (jnp.arange(planning[1]) == goal_cell[1] // stride)[None, :])
+    goal_planning_cell = coarse_cells(goal_cell, stride)
+    goal_block = ((jnp.arange(planning[0]) == goal_planning_cell[0])[:, None]
+                  & (jnp.arange(planning[1]) == goal_planning_cell[1])[None, :])
     planning_free = ((blocks & NAVIGABLE) != 0) | (goal_block & at_goal.navigable_goal[0, 0])
     any_frontier = (frontier_blocks > 0) | at_goal.frontier_goal[0, 0]
     frontier_sources = ((blocks & FRONTIER) != 0) | (goal_block & at_goal.frontier_goal[0, 0])

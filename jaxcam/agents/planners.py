@@ -34,6 +34,7 @@ from jax import lax
 from jaxcam import geodesic
 from jaxcam.config import AgentConfig
 from jaxcam.episodes import EpisodeBank
+from jaxcam.grid import coarse_cells
 from jaxcam.kinematics import position_cell
 
 NAVIGATION_POLICIES = ("oracle", "fbe", "occant")
@@ -144,7 +145,8 @@ def local_path_field(following, free, sources, agent_cell, stride: int, radius: 
     its border cells keep the refined values, its sources (frontiers or the goal) are 0, and 2r
     relaxations carry them inward around the obstacles (``geodesic.relax_window``). Off the map
     is +inf. ``local_path_window`` does it on windows already cut out."""
-    coarse = geodesic.centred_window(following, agent_cell // stride, coarse_window_radius(stride, radius), jnp.inf)
+    coarse = geodesic.centred_window(following, coarse_cells(agent_cell, stride), coarse_window_radius(stride, radius),
+                                     jnp.inf)
     return local_path_window(coarse, geodesic.centred_window(free, agent_cell, radius, False),
                              geodesic.centred_window(sources, agent_cell, radius, False), agent_cell, stride, radius)
 
@@ -283,7 +285,7 @@ def plan(
     # The wavefront runs on the planning grid (the map itself at stride 1).
     stride = agent_config.planning_stride
     planning_free = coarsen(free, stride)
-    planning_cell = agent_cell // stride
+    planning_cell = coarse_cells(agent_cell, stride)
     building = jnp.where(restart, geodesic.initial_cells(planning_free, coarsen(sources & free, stride)),
                          planner_state.building)
     building = geodesic.relax_cells(building, planning_free, agent_config.relaxations_per_step)
