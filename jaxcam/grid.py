@@ -66,7 +66,8 @@ def window_indices(start, count: int, length: int) -> jax.Array:
     them one small array of their own, where XLA on the CPU otherwise fuses the arithmetic that made
     ``start`` (clips, floor divisions, a few dozen scalar operations) into every element of every mask
     that compares against ``start + arange``: the incremental planner's masks of a 72 x 72 window took
-    118 us an env instead of 56 (docs/design/performance.md, "Per-env scalars in CPU fusions")."""
+    118 us an env instead of 56 (docs/design/performance.md, "Per-env scalars out of
+    the CPU's fusions")."""
     indices = jnp.arange(max(length, count), dtype=jnp.int32)
     return lax.dynamic_slice(indices, (jnp.asarray(start, jnp.int32),), (count,))
 
