@@ -1,9 +1,10 @@
-"""Where one training update spends its time: the top XLA operations of a ``jax.profiler`` trace.
+"""Where one training update, or one env step, spends its time: the top XLA operations of a ``jax.profiler`` trace.
 
 Usage::
 
     python -m benchmarks.profile                                         # CPU: a small update
     python -m benchmarks.profile --num-envs 1024 --num-buckets 1 3 --top 25   # on a GPU
+    python -m benchmarks.profile --env-step --num-envs 256 --num-steps 8 --num-buckets 3   # the env step alone
 
 Builds the config ``python -m jaxcam.train`` would (``--agent``, ``--family``, ``--split``,
 ``--num-envs``, ``--num-steps``, ``--num-buckets``), runs one jitted PPO update to compile,
@@ -14,7 +15,15 @@ source line of the stack the compiled HLO keeps for it (its ``stack_frame_id``),
 the planner's wavefront reads as ``geodesic.py:NNN``. The network's layers read as
 ``networks.py`` lines, PPO's loss and optimiser as ``ppo.py`` lines.
 The rows are each operation's share of the traced operation time; ``by_source`` rows sum the
-operations of one source line. Appends to ``benchmarks/results/profile.md`` and
+operations of one source line.
+
+``--env-step`` traces the step ``benchmarks.env`` times instead (occant planner + heuristic camera,
+auto-reset; ``--planner``, default incremental:2), ``--num-steps`` steps in one ``lax.scan`` from the
+states of a 24-step rollout, and adds ``by_part`` rows: each operation counted to the part of the step
+its stack runs in (the outermost of the heuristic module, the planner, the depth scan, goal visibility,
+the mapper, the observation crop and the move; else the innermost jaxcam file: the env's own
+bookkeeping, the buckets' concatenation), whatever shared kernel (geodesic.py, grid.py) it calls.
+Its milliseconds are per env-step (summed over the CPU's threads). Appends to ``benchmarks/results/profile.md`` and
 ``profile.jsonl``.
 """
 
@@ -30,11 +39,19 @@ from pathlib import Path
 import jax
 
 from benchmarks.harness import ResultWriter, block, keeping_rows
-from benchmarks.traffic import hlo_sources
+from benchmarks.traffic import hlo_sources, hlo_stacks, innermost_source
 from jaxcam.ppo import PPOConfig, seed_slice
 from jaxcam.training import TrainConfig, build, initial_runner_state
 
 COLUMNS = ["benchmark", "variant", "rank", "operation", "source", "milliseconds", "share"]
+# (file, function or None for any): the part of the env step an operation whose stack passes there belongs to; the
+# outermost match on the stack names it (the planner's follower calls kinematics, the heuristic calls geodesic).
+STEP_PARTS = (("heuristic.py", None, "heuristic module"), ("incremental.py", None, "planner"),
+              ("planners.py", None, "planner"), ("sensors.py", "depth_scan", "depth scan"),
+              ("sensors.py", "object_visibility", "goal visibility"),
+              ("mapping.py", "network_crop", "observation crop"), ("mapping.py", None, "mapper + registration"),
+              ("kinematics.py", None, "move (kinematics)"),
+              ("embodiment.py", None, "move (kinematics)"))
 CONTROL_FLOW = ("while", "conditional", "call", "command_buffer")  # time of their bodies, counted there
 
 def operation_times(trace_directory: Path) -> collections.Counter:
@@ -75,6 +92,68 @@ def profile(config: TrainConfig):
     return times, hlo_sources(hlo)
 
 
+def step_part(chain) -> str:
+    """The part of the env step of an operation's stack (``hlo_stacks``, innermost first): ``STEP_PARTS``."""
+    part = None
+    for file_name, text in chain:
+        name, function = Path(file_name).name, text.split(" ", 1)[-1]
+        for part_file, part_function, label in STEP_PARTS:
+            if name == part_file and (part_function is None or function.startswith(part_function)):
+                part = label  # keep walking outward: the outermost match wins
+                break
+    return part or innermost_source(chain) or "unknown"
+
+
+def profile_env_step(num_envs: int, num_buckets: int, num_steps: int, planner: str):
+    """(operation times in microseconds, {operation: (op_name, stack)}) of ``num_steps`` traced env steps."""
+    from benchmarks import env as env_benchmark
+    from jaxcam.evaluate import rule_camera
+
+    agents, params = env_benchmark.build("houseexpo", "train", None, 1000, (planner,))
+    wrapped = agents[planner]
+    camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
+    env, bucket_params = env_benchmark.bucketed(wrapped, params, num_buckets, num_envs)
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+    observation, state = jax.jit(env.reset_batch)(keys, bucket_params)
+    step = env_benchmark.step_function(env, camera)
+
+    def rollout(params, carry, key, steps):
+        return jax.lax.scan(lambda carry, step_key: step(params, carry, step_key), carry, jax.random.split(key, steps))
+
+    carry = (observation, state, jax.vmap(lambda _: camera.init())(keys))
+    carry, _ = jax.jit(rollout, static_argnums=3)(bucket_params, carry, jax.random.PRNGKey(1), 24)
+    traced = jax.jit(lambda params, carry, key: rollout(params, carry, key, num_steps), donate_argnums=(1,))
+    compiled = traced.lower(bucket_params, carry, jax.random.PRNGKey(2)).compile()
+    carry, _ = compiled(bucket_params, carry, jax.random.PRNGKey(2))
+    block(carry)
+    with tempfile.TemporaryDirectory() as directory:
+        with jax.profiler.trace(directory, create_perfetto_trace=True):
+            carry, _ = compiled(bucket_params, carry, jax.random.PRNGKey(3))
+            block(carry)
+        times = operation_times(Path(directory))
+    scale = 1.0 / (num_envs * num_steps)  # microseconds per env-step
+    return collections.Counter({name: value * scale for name, value in times.items()}), hlo_stacks(compiled.as_text())
+
+
+def env_step_rows(writer, arguments) -> None:
+    """The ``--env-step`` rows: the top operations, by source line and by part of the step."""
+    for num_buckets in arguments.num_buckets:
+        times, stacks = profile_env_step(arguments.num_envs, num_buckets, arguments.num_steps, arguments.planner)
+        total = sum(times.values()) or 1.0
+        variant = (f"env step (occant {arguments.planner} + heuristic camera), {arguments.num_envs} envs, "
+                   f"{num_buckets} bucket(s), houseexpo/train; per env-step")
+        sources = {name: innermost_source(chain) or "unknown" for name, (_, chain) in stacks.items()}
+        groups = {"step_operations": times, "by_source": collections.Counter(), "by_part": collections.Counter()}
+        for operation, microseconds in times.items():
+            groups["by_source"][sources.get(operation, "unknown")] += microseconds
+            groups["by_part"][step_part(stacks.get(operation, ("", []))[1])] += microseconds
+        for benchmark, counter in groups.items():
+            for rank, (name, microseconds) in enumerate(counter.most_common(arguments.top), 1):
+                operation, source = (name, sources.get(name, "-")) if benchmark == "step_operations" else ("-", name)
+                writer.add(benchmark=benchmark, variant=variant, rank=rank, operation=operation, source=source,
+                           milliseconds=microseconds / 1e3, share=microseconds / total)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--agent", default="occant+expo")
@@ -85,11 +164,17 @@ def main(argv=None):
     parser.add_argument("--num-steps", type=int, default=16, help="rollout length (the paper's: 128)")
     parser.add_argument("--num-buckets", type=int, nargs="+", default=[1], help="scene buckets, one profile each")
     parser.add_argument("--top", type=int, default=15, help="operations (and source lines) listed")
+    parser.add_argument("--env-step", action="store_true",
+                        help="trace the env step (occant planner + heuristic camera) instead of a training update")
+    parser.add_argument("--planner", default="incremental:2", metavar="PLANNER:STRIDE",
+                        help="the --env-step planner (benchmarks.env's --planners; default incremental:2)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("profile", COLUMNS)
     writer.header()
     with keeping_rows(writer):
-        for num_buckets in arguments.num_buckets:
+        if arguments.env_step:
+            env_step_rows(writer, arguments)
+        for num_buckets in arguments.num_buckets if not arguments.env_step else ():
             batch = arguments.num_envs * arguments.num_steps
             config = TrainConfig.flat(
                 agent=arguments.agent, family=arguments.family, split=arguments.split,

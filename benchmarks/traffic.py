@@ -257,8 +257,8 @@ def _tables(hlo_text: str) -> dict[str, dict[int, str]]:
     return tables
 
 
-def _frame_source(tables, frame_id: int) -> str:
-    """"file:line function" of the innermost frame in jaxcam (else the innermost) of a stack frame."""
+def _frame_chain(tables, frame_id: int) -> list[tuple[str, str]]:
+    """[(file path, "file:line function")] of a stack frame, innermost first."""
     files, functions = tables.get("FileNames", {}), tables.get("FunctionNames", {})
     locations, frames = tables.get("FileLocations", {}), tables.get("StackFrames", {})
     chain, seen = [], set()
@@ -273,14 +273,13 @@ def _frame_source(tables, frame_id: int) -> str:
         # Parent ids are printed one above the frame they name (0: none), as the module's
         # text writes them (frame 2 of "<module> -> f" reads parent_frame_id=2 for frame 1).
         frame_id = int(fields.get("parent_frame_id", 0)) - 1
-    ours = [text for file_name, text in chain if "/jaxcam/" in file_name]
-    return ours[0] if ours else (chain[0][1] if chain else "")
+    return chain
 
 
-def hlo_sources(hlo_text: str) -> dict[str, tuple[str, str]]:
-    """{HLO instruction name: (op_name, "file:line function")} from a compiled module's text."""
+def hlo_stacks(hlo_text: str) -> dict[str, tuple[str, list[tuple[str, str]]]]:
+    """{HLO instruction name: (op_name, its stack: [(file path, "file:line function")], innermost first)}."""
     tables = _tables(hlo_text)
-    sources = {}
+    stacks = {}
     for line in hlo_text.splitlines():
         match = _METADATA.match(line)
         if not match:
@@ -288,9 +287,20 @@ def hlo_sources(hlo_text: str) -> dict[str, tuple[str, str]]:
         metadata = match.group("metadata")
         op_name = re.search(r'op_name="([^"]*)"', metadata)
         frame = re.search(r"stack_frame_id=(\d+)", metadata)
-        where = _frame_source(tables, int(frame.group(1))) if frame else ""
-        sources[match.group("name")] = (op_name.group(1) if op_name else "", where)
-    return sources
+        stacks[match.group("name")] = (op_name.group(1) if op_name else "",
+                                       _frame_chain(tables, int(frame.group(1))) if frame else [])
+    return stacks
+
+
+def innermost_source(chain) -> str:
+    """"file:line function" of the innermost frame in jaxcam (else the innermost) of a stack (``hlo_stacks``)."""
+    ours = [text for file_name, text in chain if "/jaxcam/" in file_name]
+    return ours[0] if ours else (chain[0][1] if chain else "")
+
+
+def hlo_sources(hlo_text: str) -> dict[str, tuple[str, str]]:
+    """{HLO instruction name: (op_name, "file:line function")} from a compiled module's text."""
+    return {name: (op_name, innermost_source(chain)) for name, (op_name, chain) in hlo_stacks(hlo_text).items()}
 
 
 def by_source(hlo_text: str, result: Traffic) -> collections.Counter:

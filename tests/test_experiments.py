@@ -154,12 +154,13 @@ def test_the_training_runs_files_parse():
 
 def test_step_cost_scores_both_planners_on_the_same_episodes(tmp_path):
     """experiments.step_cost end to end on two episodes: each planner's row, and the incremental one's
-    change against the exact one."""
+    change against the exact one. On the procgen family: its 128-cell houses step faster than HouseExpo's plans
+    (48 against 75 s for this test alone on the 2-core box)."""
     from experiments import step_cost
 
     out = tmp_path / "step_cost"
     assert step_cost.main(["--agents", "occant+fixed", "--planners", "exact:1", "incremental:2", "--num-episodes",
-                           "2", "--batch-size", "2", "--out", str(out)]) == 0
+                           "2", "--batch-size", "2", "--family", "procgen", "--out", str(out)]) == 0
     rows = json.loads(out.with_suffix(".json").read_text())
     assert [(row["agent"], row["planner"]) for row in rows] == [("occant+fixed", "exact:1"),
                                                                ("occant+fixed", "incremental:2")]

@@ -38,3 +38,26 @@ def test_a_stencil_reads_its_input_once():
 
     moved = compiled_traffic(jax.jit(stencil), (grid,)).total
     assert moved < 6 * grid.size * 4
+
+
+def test_an_operation_is_named_by_its_jaxcam_line_and_counted_to_the_outermost_part_of_the_step():
+    from benchmarks.profile import step_part
+    from benchmarks.traffic import hlo_stacks, innermost_source
+    from jaxcam import geodesic
+
+    # The stack of a compiled kernel of jaxcam names its jaxcam source line.
+    free = jnp.ones((6, 6), bool)
+    hlo = jax.jit(lambda free: geodesic.relax_window(jnp.where(free, 0.0, jnp.inf), free, 2)).lower(free)
+    stacks = hlo_stacks(hlo.compile().as_text())
+    assert any(innermost_source(chain).startswith("geodesic.py:") for _, chain in stacks.values())
+    # The planner's follower calls kinematics and geodesic: the outermost part on the stack names it.
+    follower = [("/x/jaxcam/kinematics.py", "kinematics.py:222 is_clear_segment"),
+                ("/x/jaxcam/geodesic.py", "geodesic.py:863 navigation_action"),
+                ("/x/jaxcam/agents/incremental.py", "incremental.py:417 plan"),
+                ("/x/jaxcam/env.py", "env.py:89 step")]
+    assert step_part(follower) == "planner"
+    assert step_part(follower[:1]) == "move (kinematics)"
+    assert step_part([("/x/jaxcam/sensors.py", "sensors.py:148 _first_hits"),
+                      ("/x/jaxcam/sensors.py", "sensors.py:272 depth_scan")]) == "depth scan"
+    assert step_part([("/x/jaxcam/env.py", "env.py:272 MultiON.transition")]) == "env.py:272 MultiON.transition"
+    assert step_part([]) == "unknown"

@@ -428,15 +428,17 @@ def test_a_run_killed_at_random_points_resumes_exactly(straight_run, tmp_path):
                                                    os.environ.get("PYTHONPATH", "")]))
     generator = random.Random(13)
     after_kill = {}
-    for attempt in range(4):
+    # Past update 1 (no checkpoint yet), then past update 2 of the rerun (its checkpoint is being written, or
+    # the rerun resumed from it); a third kill, past update 3, cost 30 s more of the suite and met no other case.
+    kill_after = (1, 2)
+    for attempt in range(len(kill_after) + 1):
         log_path = tmp_path / f"stderr-{attempt}.txt"
         with open(log_path, "w") as log:
             process = subprocess.Popen(command, env=environment, stdout=log, stderr=log)
-            if attempt == 3:  # the last rerun finishes
+            if attempt == len(kill_after):  # the last rerun finishes
                 assert process.wait(timeout=300) == 0, log_path.read_text()
                 break
-            # Past update 1 (no checkpoint yet), 2 (its checkpoint is being written) and 3.
-            _kill_during_training(process, out, log_path, generator, update=attempt + 1)
+            _kill_during_training(process, out, log_path, generator, update=kill_after[attempt])
         checkpointed, logged = _checkpointed_update(out), _logged_updates(out)
         assert logged == list(range(1, len(logged) + 1)) and len(logged) >= checkpointed, (logged, checkpointed)
         after_kill[attempt] = (checkpointed, len(logged))
