@@ -493,9 +493,10 @@ def relax_window(distance, free, rounds: int) -> jax.Array:
     cells not in ``free`` are +inf. For windows of a few hundred cells, where the sweeps' loop
     would cost more than the work (the planner's local field at a planning stride)."""
     distance = jnp.where(free, jnp.asarray(distance, jnp.float32), INF)
-    allowed = _diagonal_allowed(free)
-    return lax.fori_loop(0, rounds, lambda _, value: _relax_masked(value, free, allowed, jnp.float32(1.0),
-                                                                   jnp.float32(SQRT2), jnp.float32(INF)), distance)
+    relax = functools.partial(_relax_padded, free=free, diagonal_allowed=_diagonal_allowed(free),
+                              orthogonal_cost=jnp.float32(1.0), diagonal_cost=jnp.float32(SQRT2),
+                              infinity=jnp.float32(INF))
+    return _relax_in_two_buffers(relax, _pad_grid(distance, 1, INF), rounds)
 
 
 def centred_window(grid: jax.Array, source_cell: jax.Array, half_size: int, fill) -> jax.Array:
@@ -529,17 +530,18 @@ def _int16_step_costs(radius_cells: int):
     return None
 
 
-def _relax_masked(distance, free, diagonal_allowed, orthogonal_cost, diagonal_cost, infinity):
-    """One synchronous relaxation with bool masks (no cost arrays: selects on bool masks beat
+def _relax_padded(padded, free, diagonal_allowed, orthogonal_cost, diagonal_cost, infinity):
+    """One synchronous relaxation of the interior of ``padded`` (distances with a border of one ``infinity``
+    cell): the relaxed interior, ``free``'s shape. Bool masks, no cost arrays (selects on bool masks beat
     adding cost arrays on CPU, measured). Works for float32 and for int16 fixed point."""
-    padded = _pad_grid(distance, 1, infinity)
+    shape = free.shape
     best = jnp.minimum(
-        jnp.minimum(_neighbour(padded, -1, 0, distance.shape), _neighbour(padded, 1, 0, distance.shape)),
-        jnp.minimum(_neighbour(padded, 0, -1, distance.shape), _neighbour(padded, 0, 1, distance.shape)),
+        jnp.minimum(_neighbour(padded, -1, 0, shape), _neighbour(padded, 1, 0, shape)),
+        jnp.minimum(_neighbour(padded, 0, -1, shape), _neighbour(padded, 0, 1, shape)),
     )
-    best = jnp.minimum(distance, best + orthogonal_cost)
+    best = jnp.minimum(_neighbour(padded, 0, 0, shape), best + orthogonal_cost)
     for offset, allowed in zip(_DIAGONALS, diagonal_allowed, strict=True):
-        candidate = _neighbour(padded, *offset, distance.shape) + diagonal_cost
+        candidate = _neighbour(padded, *offset, shape) + diagonal_cost
         best = jnp.minimum(best, jnp.where(allowed, candidate, infinity))
     return jnp.where(free, best, infinity)
 
@@ -574,15 +576,35 @@ def _bounded_ball(block: jax.Array, radius_cells: int, chunks: int, costs, dtype
         region_free = block[centre - last : centre + last + 1, centre - last : centre + last + 1]
         allowed = _diagonal_allowed(region_free)
         relax = functools.partial(
-            _relax_masked,
+            _relax_padded,
             free=region_free,
             diagonal_allowed=allowed,
             orthogonal_cost=orthogonal_cost,
             diagonal_cost=diagonal_cost,
             infinity=infinity,
         )
-        distance = lax.fori_loop(first, last, lambda _, value, relax=relax: relax(value), distance)
+        distance = _relax_in_two_buffers(relax, _pad_grid(distance, 1, infinity), last - first)
     return distance
+
+
+def _relax_in_two_buffers(relax, padded, count: int):
+    """``count`` (static) relaxations of a grid kept with a border of one +inf cell (``padded``), ``relax``
+    mapping a padded grid to its relaxed interior: the interior unpadded after them.
+
+    Two padded buffers take turns, each relaxation reading one and writing the interior of the other in
+    place, so no relaxation pads (copies) its input: padding inside every relaxation was the heuristic
+    module's largest single cost on the CPU (docs/design/performance.md), and writing back into the buffer
+    being read made XLA copy it each time (10x slower)."""
+    def twice(_, buffers):
+        current, spare = buffers
+        spare = lax.dynamic_update_slice(spare, relax(current), (1, 1))
+        current = lax.dynamic_update_slice(current, relax(spare), (1, 1))
+        return current, spare
+
+    current, spare = lax.fori_loop(0, count // 2, twice, (padded, padded))
+    if count % 2:
+        current = lax.dynamic_update_slice(spare, relax(current), (1, 1))
+    return current[1:-1, 1:-1]
 
 
 def _bounded_cells(block: jax.Array, radius_cells: int) -> jax.Array:
