@@ -93,20 +93,28 @@ def step_function(env, camera):
     return step
 
 
+def initial_carry(env, camera, bucket_params, num_envs: int):
+    """The carry of ``step_function`` after a reset of every env (key 0)."""
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+    observation, state = jax.jit(env.reset_batch)(keys, bucket_params)
+    return observation, state, jax.vmap(lambda _: camera.init())(keys)
+
+
+def rollout_function(step, steps: int):
+    """(bucket params, carry, key) -> (carry, values): ``steps`` of ``step`` (``step_function``) in one ``lax.scan``."""
+    def rollout(params, carry, key):
+        return jax.lax.scan(lambda carry, step_key: step(params, carry, step_key), carry, jax.random.split(key, steps))
+
+    return rollout
+
+
 def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num_buckets: int = 1, numpy_rate=None,
               bandwidth: float = H100_BANDWIDTH):
     camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
     env, bucket_params = bucketed(wrapped, params, num_buckets, num_envs)
-    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
-    observation, state = jax.jit(env.reset_batch)(keys, bucket_params)
-    camera_state = jax.vmap(lambda _: camera.init())(keys)
-    carry = (observation, state, camera_state)
+    carry = initial_carry(env, camera, bucket_params, num_envs)
     step = step_function(env, camera)
-
-    @jax.jit
-    def rollout(params, carry, key):
-        return jax.lax.scan(lambda carry, step_key: step(params, carry, step_key), carry, jax.random.split(key, steps))
-
+    rollout = jax.jit(rollout_function(step, steps))
     compile_seconds, seconds = time_compiled(rollout, (bucket_params, carry, jax.random.PRNGKey(1)))
     rate = num_envs * steps / seconds
     memory = device_memory_bytes()

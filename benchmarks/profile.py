@@ -113,16 +113,10 @@ def profile_env_step(num_envs: int, num_buckets: int, num_steps: int, planner: s
     wrapped = agents[planner]
     camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
     env, bucket_params = env_benchmark.bucketed(wrapped, params, num_buckets, num_envs)
-    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
-    observation, state = jax.jit(env.reset_batch)(keys, bucket_params)
     step = env_benchmark.step_function(env, camera)
-
-    def rollout(params, carry, key, steps):
-        return jax.lax.scan(lambda carry, step_key: step(params, carry, step_key), carry, jax.random.split(key, steps))
-
-    carry = (observation, state, jax.vmap(lambda _: camera.init())(keys))
-    carry, _ = jax.jit(rollout, static_argnums=3)(bucket_params, carry, jax.random.PRNGKey(1), 24)
-    traced = jax.jit(lambda params, carry, key: rollout(params, carry, key, num_steps), donate_argnums=(1,))
+    carry = env_benchmark.initial_carry(env, camera, bucket_params, num_envs)
+    carry, _ = jax.jit(env_benchmark.rollout_function(step, 24))(bucket_params, carry, jax.random.PRNGKey(1))
+    traced = jax.jit(env_benchmark.rollout_function(step, num_steps), donate_argnums=(1,))
     compiled = traced.lower(bucket_params, carry, jax.random.PRNGKey(2)).compile()
     carry, _ = compiled(bucket_params, carry, jax.random.PRNGKey(2))
     block(carry)
@@ -154,6 +148,33 @@ def env_step_rows(writer, arguments) -> None:
                            milliseconds=microseconds / 1e3, share=microseconds / total)
 
 
+def update_rows(writer, arguments) -> None:
+    """The rows of one traced training update per ``--num-buckets``: the top operations and by source line."""
+    for num_buckets in arguments.num_buckets:
+        batch = arguments.num_envs * arguments.num_steps
+        config = TrainConfig.flat(
+            agent=arguments.agent, family=arguments.family, split=arguments.split,
+            num_scenes=arguments.num_scenes or None, num_envs=arguments.num_envs, num_steps=arguments.num_steps,
+            num_buckets=num_buckets, num_train_episodes=32, total_frames=batch * 4, log_every=batch, eval_every=0,
+            final_eval=False, progress=False,
+            num_minibatches=min(PPOConfig.num_minibatches, arguments.num_envs)).validate()
+        times, sources = profile(config)
+        total = sum(times.values()) or 1.0
+        variant = (f"{arguments.agent}, {arguments.num_envs} envs x {arguments.num_steps} steps, "
+                   f"{num_buckets} bucket(s), {arguments.family}/{arguments.split}")
+        for rank, (operation, microseconds) in enumerate(times.most_common(arguments.top), 1):
+            op_name, where = sources.get(operation, ("", ""))
+            source = f"{where} ({op_name.split('/')[-1]})" if where else op_name or "-"
+            writer.add(benchmark="update_operations", variant=variant, rank=rank, operation=operation,
+                       source=source, milliseconds=microseconds / 1e3, share=microseconds / total)
+        by_source = collections.Counter()
+        for operation, microseconds in times.items():
+            by_source[sources.get(operation, ("", "unknown"))[1] or "unknown"] += microseconds
+        for rank, (where, microseconds) in enumerate(by_source.most_common(arguments.top), 1):
+            writer.add(benchmark="by_source", variant=variant, rank=rank, operation="-", source=where,
+                       milliseconds=microseconds / 1e3, share=microseconds / total)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--agent", default="occant+expo")
@@ -172,31 +193,7 @@ def main(argv=None):
     writer = ResultWriter("profile", COLUMNS)
     writer.header()
     with keeping_rows(writer):
-        if arguments.env_step:
-            env_step_rows(writer, arguments)
-        for num_buckets in arguments.num_buckets if not arguments.env_step else ():
-            batch = arguments.num_envs * arguments.num_steps
-            config = TrainConfig.flat(
-                agent=arguments.agent, family=arguments.family, split=arguments.split,
-                num_scenes=arguments.num_scenes or None, num_envs=arguments.num_envs, num_steps=arguments.num_steps,
-                num_buckets=num_buckets, num_train_episodes=32, total_frames=batch * 4, log_every=batch, eval_every=0,
-                final_eval=False, progress=False,
-                num_minibatches=min(PPOConfig.num_minibatches, arguments.num_envs)).validate()
-            times, sources = profile(config)
-            total = sum(times.values()) or 1.0
-            variant = (f"{arguments.agent}, {arguments.num_envs} envs x {arguments.num_steps} steps, "
-                       f"{num_buckets} bucket(s), {arguments.family}/{arguments.split}")
-            for rank, (operation, microseconds) in enumerate(times.most_common(arguments.top), 1):
-                op_name, where = sources.get(operation, ("", ""))
-                source = f"{where} ({op_name.split('/')[-1]})" if where else op_name or "-"
-                writer.add(benchmark="update_operations", variant=variant, rank=rank, operation=operation,
-                           source=source, milliseconds=microseconds / 1e3, share=microseconds / total)
-            by_source = collections.Counter()
-            for operation, microseconds in times.items():
-                by_source[sources.get(operation, ("", "unknown"))[1] or "unknown"] += microseconds
-            for rank, (where, microseconds) in enumerate(by_source.most_common(arguments.top), 1):
-                writer.add(benchmark="by_source", variant=variant, rank=rank, operation="-", source=where,
-                           milliseconds=microseconds / 1e3, share=microseconds / total)
+        (env_step_rows if arguments.env_step else update_rows)(writer, arguments)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -287,11 +287,7 @@ def full_step(writer, env, camera, bucket_params, carry, num_envs, num_buckets, 
     """The whole step (camera, env, planner, heuristic, crop) in a donated ``lax.scan`` of ``steps`` steps, in
     the sweep layout in force when it is called."""
     step = env_benchmark.step_function(env, camera)
-
-    def rollout(params, carry, key):
-        return jax.lax.scan(lambda carry, step_key: step(params, carry, step_key), carry, jax.random.split(key, steps))
-
-    jitted = jax.jit(rollout, donate_argnums=(1,))
+    jitted = jax.jit(env_benchmark.rollout_function(step, steps), donate_argnums=(1,))
     key = jax.random.PRNGKey(2)
     compile_seconds, traffic = timed_traffic(jitted, (bucket_params, carry, key))
     traffic /= steps
@@ -312,11 +308,8 @@ def measure_configuration(writer, wrapped, params, num_envs: int, num_buckets: i
     env, bucket_params = env_benchmark.bucketed(wrapped, params, num_buckets, num_envs)
     cells = sum(count * p.scenes.shape[0] * p.scenes.shape[1]
                 for count, p in zip(env.num_envs, bucket_params, strict=True)) / num_envs
-    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
-    observation, state = jax.jit(env.reset_batch)(keys, bucket_params)
-    carry = (observation, state, jax.vmap(lambda _: camera.init())(keys))
-    step = env_benchmark.step_function(env, camera)
-    warm = jax.jit(lambda p, c, k: jax.lax.scan(lambda c, kk: step(p, c, kk), c, jax.random.split(k, warmup)))
+    carry = env_benchmark.initial_carry(env, camera, bucket_params, num_envs)
+    warm = jax.jit(env_benchmark.rollout_function(env_benchmark.step_function(env, camera), warmup))
     carry, _ = warm(bucket_params, carry, jax.random.PRNGKey(1))
     step_traffic = full_step(writer, env, camera, bucket_params, carry, num_envs, num_buckets, cells, planner_name,
                              steps)
