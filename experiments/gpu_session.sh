@@ -30,7 +30,14 @@ OUT=${OUT:-/tmp/out}; mkdir -p "$OUT/pack/results" "$OUT/pack/experiments" "$OUT
 STAGES=${*:-bench benchplanner benchtrain tables train}
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/pack/gpu.txt"
 python -c "import jax; print('jax', jax.__version__, jax.devices())" | tee -a "$OUT/pack/gpu.txt"
+# A warm machine keeps only git-ignored paths between calls (runs/ is one; an untracked table written under
+# experiments/results is removed by the next call's copy of the tree): every table the stages write is kept in
+# runs/ too and put back here, so a table that a call's limit cut resumes (--resume) in the next call.
+KEPT=runs/experiments-results; mkdir -p "$KEPT"
+cp "$KEPT"/* experiments/results/ 2>/dev/null || true
 pack() {
+  cp experiments/results/table3_* experiments/results/robustness_* experiments/results/tableB_* \
+    experiments/results/*_agent_rule.* "$KEPT/" 2>/dev/null
   cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* \
     benchmarks/results/mjx.* benchmarks/results/end_to_end.* benchmarks/results/step_parts.* \
     benchmarks/results/compile.* benchmarks/results/profile.* "$OUT/pack/results/" 2>/dev/null
@@ -38,7 +45,7 @@ pack() {
     "$OUT/pack/experiments/" 2>/dev/null
   # Every run file but the weights (a several-seed run keeps each seed's in runs/NAME/seed-<s>/).
   [ -d runs ] && find runs -type f ! -name "checkpoint.npz" ! -name "policy.npz" ! -name "*.partial" \
-    ! -path "*/previous-*" -exec cp --parents {} "$OUT/pack/" \;
+    ! -path "*/previous-*" ! -path "$KEPT/*" -exec cp --parents {} "$OUT/pack/" \;
   tar -czf "$OUT/gpu_results.tar.gz.$BASHPID" -C "$OUT/pack" . && mv "$OUT/gpu_results.tar.gz.$BASHPID" "$OUT/gpu_results.tar.gz"
 }
 in_background() { if [ "$PARALLEL" = 1 ]; then "$@" & else "$@"; fi; }
