@@ -10,7 +10,9 @@ navigation action, the rule-based camera, the move, the depth scan, the anticipa
 goal visibility, FOUND, both rewards, the heuristic module and the planner's wavefront
 rounds, with auto-reset folded in. It is timed inside one jitted ``lax.scan`` over
 ``--steps`` steps. The baseline in the same run is ``benchmarks.numpy_baseline``, the same
-step written with NumPy and SciPy one env at a time; the table reports the ratio.
+step written with NumPy and SciPy one env at a time, over the same number of steps from the
+episodes' start (its later steps cost more than its first: the map and its Dijkstra grow), timed
+``--baseline-repeats`` times and reported as the median; the table reports the ratio.
 Appends to ``benchmarks/results/env.md`` and ``env.jsonl``.
 
 ``--num-buckets 1 3`` times the same step on size-bucketed banks (``jaxcam.buckets``) beside
@@ -135,14 +137,17 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     return rate
 
 
-def bench_numpy(writer, params, num_envs: int, steps: int, grid: str):
+def bench_numpy(writer, params, num_envs: int, steps: int, grid: str, repeats: int = 1):
+    """The NumPy loop's env-steps per second: the median of ``repeats`` timings of ``steps`` steps from
+    the episodes' start (one timing moved by up to 1.8x between runs on the loaded 2-core box)."""
     from benchmarks import numpy_baseline
 
     episodes = {name: np.asarray(getattr(params.episodes, name)) for name in
                 ("scene_index", "start_position", "start_heading", "goal_cells", "goal_colors", "leg_distances",
                  "goal_fields")}
-    rate = numpy_baseline.time_numpy_step(np.asarray(params.scenes.occupancy), episodes, num_envs, steps, seed=0,
-                                          extents=np.asarray(params.scenes.extent))
+    rate = float(np.median([numpy_baseline.time_numpy_step(np.asarray(params.scenes.occupancy), episodes, num_envs,
+                                                           steps, seed=0, extents=np.asarray(params.scenes.extent))
+                            for _ in range(repeats)]))
     writer.add(benchmark="env_step", variant="numpy baseline (same step)", num_envs=num_envs, grid=grid,
                steps_per_second=rate, us_per_env_step=1e6 / rate, compile_seconds=0.0, device_memory_mb=None,
                speedup_vs_numpy=1.0)
@@ -165,7 +170,10 @@ def main(argv=None):
                              "reference that recomputes every mask over the grid, and incremental:2)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the NumPy baseline")
     parser.add_argument("--baseline-envs", type=int, default=16, help="envs for the NumPy baseline (default 16)")
-    parser.add_argument("--baseline-steps", type=int, default=10)
+    parser.add_argument("--baseline-steps", type=int, default=None,
+                        help="steps of the NumPy baseline (default --steps: the same work from the episodes' start)")
+    parser.add_argument("--baseline-repeats", type=int, default=3,
+                        help="timings of the NumPy baseline; the median is reported (default 3)")
     parser.add_argument("--bandwidth", type=float, default=H100_BANDWIDTH,
                         help="memory bandwidth in bytes/s for the memory-bound ceiling (default an H100's 3.35e12)")
     arguments = parser.parse_args(argv)
@@ -178,7 +186,8 @@ def main(argv=None):
         numpy_rate = None
         if not arguments.no_baseline:
             # A NumPy loop's rate does not depend on the batch (one env after the other).
-            numpy_rate = bench_numpy(writer, params, arguments.baseline_envs, arguments.baseline_steps, grid)
+            numpy_rate = bench_numpy(writer, params, arguments.baseline_envs, arguments.baseline_steps or arguments.steps,
+                                     grid, arguments.baseline_repeats)
         for num_envs in arguments.batches:
             for num_buckets in arguments.num_buckets:
                 for agent in agents.values():
