@@ -96,8 +96,14 @@ LAYOUTS = {
                                 precomputed_costs=True),
     # Nothing left out (the benchmarks' comparison for the skips of geodesic.active_only).
     "every member": dataclasses.replace(geodesic.backend_sweep_layout("cpu"), active_chunks=0),
+    # The GPU's way through geodesic.active_only (the whole batch at once) and its transposed columns, in
+    # blocks of 2 lines: XLA's CPU compiler takes 5-8 s per program for the GPU's 8-line blocks (0.5 s for 2,
+    # 1 s for 4), and the unsettled kernel's tests compile a dozen; the [gpu] cases test the 8-line values.
+    "gpu chunks": dataclasses.replace(geodesic.backend_sweep_layout("gpu"), rows_per_iteration=2),
 }
 BACKEND_LAYOUTS = ("cpu", "gpu")
+# The backends' ways through the unsettled kernel (chunks on the CPU, the whole batch on the GPU).
+BACKEND_CHUNKS = ("cpu", "gpu chunks")
 # The bounded kernel computes in int16 fixed point up to R = 190 and in float32 beyond.
 PRECISIONS = ("int16", "float32")
 
@@ -221,9 +227,10 @@ def test_the_backend_layouts_take_both_ways_through_the_unsettled_kernel():
     # in place on the GPU.
     assert geodesic.backend_sweep_layout("cpu").active_chunks > 1
     assert geodesic.backend_sweep_layout("gpu").active_chunks == 1
+    assert LAYOUTS["gpu chunks"].active_chunks == 1 and LAYOUTS["gpu chunks"].transposed_columns
 
 
-@pytest.mark.parametrize("layout", (*BACKEND_LAYOUTS, "every member"))
+@pytest.mark.parametrize("layout", (*BACKEND_CHUNKS, "every member"))
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([1, 5, 9]), share=st.sampled_from([0.0, 0.5, 1.0]))
 @example(seed=0, batch=5, share=0.5)
@@ -254,7 +261,7 @@ def test_relax_unsettled_cells_relaxes_only_the_unsettled_fields(layout, seed, b
         np.testing.assert_array_equal(np.asarray(nested).reshape(expected[:halves].shape), expected[:halves])
 
 
-@pytest.mark.parametrize("layout", BACKEND_LAYOUTS)
+@pytest.mark.parametrize("layout", BACKEND_CHUNKS)
 def test_a_settled_field_stays_a_fixed_point_when_cells_are_lost(layout):
     # Why the planner may leave a settled build out: a round of it on a free set that lost cells
     # since (new obstacles) changes nothing that the masking alone does not.
