@@ -186,8 +186,9 @@ def main(argv=None):
         numpy_rate = None
         if not arguments.no_baseline:
             # A NumPy loop's rate does not depend on the batch (one env after the other).
-            numpy_rate = bench_numpy(writer, params, arguments.baseline_envs, arguments.baseline_steps or arguments.steps,
-                                     grid, arguments.baseline_repeats)
+            baseline_steps = arguments.baseline_steps or arguments.steps
+            numpy_rate = bench_numpy(writer, params, arguments.baseline_envs, baseline_steps, grid,
+                                     arguments.baseline_repeats)
         for num_envs in arguments.batches:
             for num_buckets in arguments.num_buckets:
                 for agent in agents.values():
