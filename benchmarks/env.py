@@ -145,9 +145,9 @@ def bench_numpy(writer, params, num_envs: int, steps: int, grid: str, repeats: i
     episodes = {name: np.asarray(getattr(params.episodes, name)) for name in
                 ("scene_index", "start_position", "start_heading", "goal_cells", "goal_colors", "leg_distances",
                  "goal_fields")}
-    rate = float(np.median([numpy_baseline.time_numpy_step(np.asarray(params.scenes.occupancy), episodes, num_envs,
-                                                           steps, seed=0, extents=np.asarray(params.scenes.extent))
-                            for _ in range(repeats)]))
+    occupancy, extents = np.asarray(params.scenes.occupancy), np.asarray(params.scenes.extent)
+    rate = float(np.median([numpy_baseline.time_numpy_step(occupancy, episodes, num_envs, steps, seed=0,
+                                                           extents=extents) for _ in range(repeats)]))
     writer.add(benchmark="env_step", variant="numpy baseline (same step)", num_envs=num_envs, grid=grid,
                steps_per_second=rate, us_per_env_step=1e6 / rate, compile_seconds=0.0, device_memory_mb=None,
                speedup_vs_numpy=1.0)

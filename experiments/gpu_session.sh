@@ -36,13 +36,13 @@ python -c "import jax; print('jax', jax.__version__, jax.devices())" | tee -a "$
 KEPT=runs/experiments-results; mkdir -p "$KEPT"
 cp "$KEPT"/* experiments/results/ 2>/dev/null || true
 pack() {
-  cp experiments/results/table3_* experiments/results/robustness_* experiments/results/tableB_* \
-    experiments/results/*_agent_rule.* "$KEPT/" 2>/dev/null
+  local tables=(experiments/results/table3_* experiments/results/robustness_* experiments/results/tableB_*
+                experiments/results/*_agent_rule.*)
+  cp "${tables[@]}" "$KEPT/" 2>/dev/null
   cp benchmarks/results/core.* benchmarks/results/env.* benchmarks/results/train.* benchmarks/results/planner.* \
     benchmarks/results/mjx.* benchmarks/results/end_to_end.* benchmarks/results/step_parts.* \
     benchmarks/results/compile.* benchmarks/results/profile.* "$OUT/pack/results/" 2>/dev/null
-  cp experiments/results/table3_* experiments/results/robustness_* experiments/results/tableB_* experiments/results/*_agent_rule.* \
-    "$OUT/pack/experiments/" 2>/dev/null
+  cp "${tables[@]}" "$OUT/pack/experiments/" 2>/dev/null
   # Every run file but the weights (a several-seed run keeps each seed's in runs/NAME/seed-<s>/).
   [ -d runs ] && find runs -type f ! -name "checkpoint.npz" ! -name "policy.npz" ! -name "*.partial" \
     ! -path "*/previous-*" ! -path "$KEPT/*" -exec cp --parents {} "$OUT/pack/" \;
