@@ -29,18 +29,24 @@ counts, and ``traffic_bound_steps_per_second`` is the ceiling that makes.
 ``--planners exact:1 incremental:2`` (the default) times today's exact planner on the map's cells
 beside the incremental one on the 2x coarser planning grid (``AgentConfig.planner``,
 ``planning_stride``).
+
+``--active-chunks 1 0`` times the step once per ``geodesic.SweepLayout.active_chunks`` in the same run, the
+backend's other settings kept: the chunks the skips of the settled builds' sweep and of the heuristic's
+wavefront run in (0 leaves nothing out). The default times the backend's own layout once.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 
 import jax
 import numpy as np
 
 from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
 from benchmarks.traffic import compiled_traffic
-from jaxcam import buckets
+from jaxcam import buckets, geodesic
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.config import PLANNERS, AgentConfig
 from jaxcam.evaluate import rule_camera
@@ -110,8 +116,18 @@ def rollout_function(step, steps: int):
     return rollout
 
 
+def chunk_setting(active_chunks: int | None):
+    """(context manager, variant suffix): trace inside it with ``active_chunks`` in place of the backend's
+    ``SweepLayout.active_chunks`` (None: the backend's layout, no suffix)."""
+    if active_chunks is None:
+        return contextlib.nullcontext(), ""
+    layout = dataclasses.replace(geodesic.sweep_layout(), active_chunks=active_chunks)
+    label = "nothing left out" if active_chunks == 0 else f"skips in {active_chunks} chunk{'s' * (active_chunks > 1)}"
+    return geodesic.layout_override(layout), f", {label} (active_chunks={active_chunks})"
+
+
 def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num_buckets: int = 1, numpy_rate=None,
-              bandwidth: float = H100_BANDWIDTH):
+              bandwidth: float = H100_BANDWIDTH, variant_suffix: str = ""):
     camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
     env, bucket_params = bucketed(wrapped, params, num_buckets, num_envs)
     carry = initial_carry(env, camera, bucket_params, num_envs)
@@ -127,7 +143,7 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     traffic_per_env = traffic.total / num_envs
     cells = sum(count * p.scenes.shape[0] * p.scenes.shape[1] for count, p in zip(env.num_envs, bucket_params,
                                                                                   strict=True)) / num_envs
-    variant = f"occant+heuristic, {agent_label(wrapped.agent_config)}"
+    variant = f"occant+heuristic, {agent_label(wrapped.agent_config)}{variant_suffix}"
     writer.add(benchmark="env_step", variant=variant, num_envs=num_envs, grid=grid, num_buckets=num_buckets,
                cells_per_env=cells, steps_per_second=rate, us_per_env_step=1e6 / rate,
                compile_seconds=compile_seconds, device_memory_mb=None if memory is None else memory / 2**20,
@@ -174,9 +190,14 @@ def main(argv=None):
                         help="steps of the NumPy baseline (default --steps: the same work from the episodes' start)")
     parser.add_argument("--baseline-repeats", type=int, default=3,
                         help="timings of the NumPy baseline; the median is reported (default 3)")
+    parser.add_argument("--active-chunks", type=int, nargs="+", default=None,
+                        help="geodesic.SweepLayout.active_chunks values to time, each in the same run (0: nothing "
+                             "left out; default the backend's layout)")
     parser.add_argument("--bandwidth", type=float, default=H100_BANDWIDTH,
                         help="memory bandwidth in bytes/s for the memory-bound ceiling (default an H100's 3.35e12)")
     arguments = parser.parse_args(argv)
+    if any(chunks < 0 for chunks in arguments.active_chunks or []):
+        parser.error(f"--active-chunks must be >= 0 (0: nothing left out), got {arguments.active_chunks}")
     writer = ResultWriter("env", COLUMNS)
     writer.header()
     agents, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes,
@@ -192,8 +213,11 @@ def main(argv=None):
         for num_envs in arguments.batches:
             for num_buckets in arguments.num_buckets:
                 for agent in agents.values():
-                    bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets, numpy_rate,
-                              arguments.bandwidth)
+                    for active_chunks in arguments.active_chunks or [None]:
+                        setting, suffix = chunk_setting(active_chunks)
+                        with setting:  # the step is traced, compiled and timed inside it
+                            bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets,
+                                      numpy_rate, arguments.bandwidth, suffix)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -2,7 +2,7 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
-#     stepcost benchbuckettrain bucketcurve tables large headroom benchseeds benchmjx robustness train benche2e
+#     stepcost chunks benchbuckettrain bucketcurve tables large headroom benchseeds benchmjx robustness train benche2e
 #     e2e tableb
 #     (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
@@ -144,14 +144,20 @@ run_stage() {
         --planners exact:1 incremental:2
       stage "${BENCH_LIMIT:-200}" python -m benchmarks.compile --num-envs 1024 --num-buckets 3 \
         --planners exact:1 incremental:2 ;;
+    chunks)
+      # Issue 27: the GPU's layout of the skips (one chunk: the whole batch when any build is unsettled) against
+      # nothing left out (active_chunks 0), one machine, one run (RESULTS "Still to run" 17).
+      stage "${BENCH_LIMIT:-420}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
+        --no-baseline --batches ${CHUNKS_BATCHES:-4096} --steps 32 --num-buckets 3 --planners incremental:2 \
+        --active-chunks 1 0 ;;
     benchbuckettrain)
       # Training frames/s and compile time, bucketed against padded, and the profile of one update (top operations).
       stage "${BENCH_LIMIT:-300}" python -m benchmarks.train --batches 128 1024 4096 --num-train-episodes 64 \
         --num-buckets 1 3
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
         --top 25 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, stepcost, benchbuckettrain, bucketcurve, tables, large, headroom," \
-      "benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
+    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, stepcost, chunks, benchbuckettrain, bucketcurve, tables, large," \
+      "headroom, benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }
 train_run() {

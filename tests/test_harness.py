@@ -24,3 +24,23 @@ def test_keeping_rows_survives_the_time_limits_signal(signal_number, sigint_igno
         assert {number: signal.getsignal(number) for number in before} == before
     finally:
         signal.signal(signal.SIGINT, outer)
+
+
+def test_chunk_setting_traces_the_step_in_the_named_chunks_and_labels_the_row():
+    from benchmarks.env import chunk_setting, main
+    from jaxcam import geodesic
+
+    backend = geodesic.sweep_layout()
+    setting, suffix = chunk_setting(None)
+    with setting:
+        assert geodesic.sweep_layout() == backend and suffix == ""
+    setting, suffix = chunk_setting(0)
+    with setting:
+        assert geodesic.sweep_layout().active_chunks == 0
+        assert geodesic.sweep_layout().batch_minor == backend.batch_minor  # the backend's other settings kept
+    assert geodesic.sweep_layout() == backend  # restored after the row
+    assert "nothing left out" in suffix and "active_chunks=0" in suffix
+    assert chunk_setting(4)[1] == ", skips in 4 chunks (active_chunks=4)"
+    with pytest.raises(SystemExit) as error:  # argparse's exit code 2, before anything is built
+        main(["--active-chunks", "-1"])
+    assert error.value.code == 2
