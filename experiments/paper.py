@@ -13,7 +13,7 @@ The CPU steps need no GPU and no trained policy (only the small files committed 
   exploration-curve figures, re-rendered from their ``.json`` (no evaluation is re-run);
 - ``expo-tables``: ``python -m experiments.expo_tables --runs experiments/results/runs`` (Tables 1,
   2, 3 with EXPO, motor use, ``all_runs.md``, ``expo_learning_curves.png``);
-- ``partial-curves``: the learning curves of the stopped H100 runs (``PARTIAL_RUNS``);
+- ``partial-curves``: the learning curves of the stopped runs (``PARTIAL_RUNS``);
 - ``ppo-cartpole``: ``python -m experiments.ppo_cartpole`` into ``build/paper/`` (retrains, a few minutes; needs
   gymnax), then says whether it learned what ``experiments/results/ppo_cartpole.json`` records, seed by seed;
 - ``scene-gallery``, ``rgbd-example``, ``pictures``: the pictures in ``docs/images/``.
@@ -45,12 +45,14 @@ IMAGES = Path("docs/images")
 # Where a step writes what depends on the machine (times, the commit): outside the tracked tree, so that a run of
 # every step leaves `git status` clean.
 SCRATCH = Path("build/paper")
-# The stopped GPU runs kept for their first learning signal: directory -> (curves, a label each); a several-seed
+# The stopped runs kept for their learning signal: directory -> (curves, a label each); a several-seed
 # run's curves are its seeds' directories.
 PARTIAL_RUNS = {
     "expo_occant_h100_partial": ((".",), ("EXPO + occant (H100, stopped at 688k frames)",)),
     "expo_occant_3seeds_h100_partial": (("seed-0", "seed-1", "seed-2"),
                                         ("seed 0 (authors' reward, stopped at 599k frames)", "seed 1", "seed 2")),
+    "expo_cpu_10x_partial": (("seed-0", "seed-1", "seed-2"),
+                             ("seed 0 (--preset cpu, 10x frames, stopped at 240k)", "seed 1", "seed 2")),
 }
 
 
