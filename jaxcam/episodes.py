@@ -218,6 +218,14 @@ def _goal_fields_batch(navigable_bank, scene_index, goal_cells, cell_size):
     return jax.vmap(fields)(navigable_bank[scene_index], goal_cells)
 
 
+def _block_size(chunk_size: int, num_episodes: int) -> int:
+    """Candidates drawn per call of a chunk's ``chunk_size``: the smallest divisor of it that holds
+    ``num_episodes`` (the whole chunk when the set is at least that large). One size per call, so one
+    compiled program."""
+    return min(divisor for divisor in range(1, chunk_size + 1)
+               if chunk_size % divisor == 0 and (divisor >= num_episodes or divisor == chunk_size))
+
+
 def sample_episodes(
     navigable_bank,
     cell_size: float,
@@ -234,6 +242,11 @@ def sample_episodes(
     not be drawn) so every scene is represented. Returns the set and the goal distance fields
     float32[E, N, H, W]. Deterministic for a seed. Raises ValueError when no scene can hold an
     episode under the leg rule.
+
+    Candidates are drawn ``chunk_size`` keys at a time and the first valid ones are kept. A set smaller
+    than a chunk draws a chunk's candidates in blocks (``_block_size``) and stops once it holds enough,
+    with the same episodes as drawing whole chunks: 8 episodes on the houseexpo train bank took 0.6 s
+    instead of 25 s (one core, compiled; docs/design/performance.md).
     """
     config.validate()
     if not isinstance(num_episodes, int | np.integer) or num_episodes < 1:
@@ -243,11 +256,11 @@ def sample_episodes(
         raise ValueError(f"navigable_bank must be bool[S, H, W], got shape {navigable_bank.shape}")
     num_scenes = navigable_bank.shape[0]
     key = jax.random.PRNGKey(seed)
+    block = _block_size(chunk_size, num_episodes)
     accepted: list[tuple] = []
     count = 0
     attempts = 0
     next_scene = 0
-    failures = np.zeros(num_scenes, np.int64)
     bar = progress_bar(num_episodes, progress, "sampling episodes")
     while count < num_episodes:
         attempts += 1
@@ -260,20 +273,25 @@ def sample_episodes(
         key, chunk_key = jax.random.split(key)
         scene_index = (next_scene + np.arange(chunk_size)) % num_scenes
         keys = jax.random.split(chunk_key, chunk_size)
-        start, heading, goals, colors, legs, fields, valid = _sample_batch(
-            keys, navigable_bank, jnp.asarray(scene_index, jnp.int32), cell_size, config
-        )
-        valid = np.asarray(valid)
-        np.add.at(failures, scene_index[~valid], 1)
-        take = np.flatnonzero(valid)[: num_episodes - count]
-        if take.size:
-            accepted.append(tuple(np.asarray(a)[take] for a in (scene_index, start, heading, goals, colors, legs,
-                                                                  fields)))
-            next_scene = int(scene_index[take[-1]] + 1)
-        else:
-            next_scene = int(scene_index[-1] + 1)
-        count += take.size
-        bar.update(take.size)
+        # A chunk's candidates are taken in order, the first valid ones: its blocks are drawn one after the
+        # other until enough are taken, so a set smaller than a chunk costs about what it holds (the
+        # episodes are the same as drawing the whole chunk at once).
+        last_taken = None
+        for first in range(0, chunk_size, block):
+            blocks = slice(first, first + block)
+            start, heading, goals, colors, legs, fields, valid = _sample_batch(
+                keys[blocks], navigable_bank, jnp.asarray(scene_index[blocks], jnp.int32), cell_size, config
+            )
+            take = np.flatnonzero(np.asarray(valid))[: num_episodes - count]
+            if take.size:
+                accepted.append((scene_index[blocks][take],) + tuple(
+                    np.asarray(a)[take] for a in (start, heading, goals, colors, legs, fields)))
+                last_taken = scene_index[blocks][take[-1]]
+                count += take.size
+                bar.update(take.size)
+            if count == num_episodes:
+                break
+        next_scene = int((scene_index[-1] if last_taken is None else last_taken) + 1)
     bar.close()
     scene_index, start, heading, goals, colors, legs, fields = (np.concatenate(parts) for parts in zip(*accepted,
                                                                                                          strict=True))

@@ -172,6 +172,24 @@ def test_episodes_obey_the_leg_rule(rooms):
     assert all(len(set(colors)) == len(colors) for colors in episode_set.goal_colors.tolist())
 
 
+def test_a_set_smaller_than_a_chunk_holds_the_episodes_of_whole_chunks():
+    # Scenes are used in turn and two of the three are too small for any episode, so a chunk of 12 candidates
+    # holds at most 4 valid ones: 5 episodes (drawn in blocks of 6) need a second chunk, 3 (blocks of 3) do
+    # not. 12 episodes are drawn as whole chunks. The smaller sets must be the larger one's first episodes.
+    rooms = "\n".join("".join(cell * 3 for cell in line) for line in ROOMS.strip().splitlines() for _ in range(3))
+    tiny = "\n".join(["#" * 8] + ["#" + "." * 6 + "#"] * 3 + ["#" * 8])
+    bank = make_bank([from_ascii(rooms, name="rooms"), from_ascii(tiny, name="tiny"), from_ascii(tiny, name="tiny-2")])
+    config = EpisodeConfig(num_goals=2, min_leg_distance=0.6)
+    assert [episodes._block_size(12, count) for count in (3, 5, 12, 40)] == [3, 6, 12, 12]
+    whole, whole_fields = episodes.sample_episodes(bank.navigable, bank.cell_size, 12, 3, config, chunk_size=12)
+    assert set(whole.scene_index.tolist()) == {0}
+    for count in (3, 5):
+        part, part_fields = episodes.sample_episodes(bank.navigable, bank.cell_size, count, 3, config, chunk_size=12)
+        for name in ("scene_index", "start_position", "start_heading", "goal_cells", "goal_colors", "leg_distances"):
+            np.testing.assert_array_equal(getattr(part, name), getattr(whole, name)[:count], err_msg=name)
+        np.testing.assert_array_equal(part_fields, whole_fields[:count])
+
+
 def test_impossible_episode_rule_is_a_clear_error():
     tiny = "\n".join(["#" * 12] + ["#" + "." * 10 + "#"] * 6 + ["#" * 12])
     bank = make_bank([from_ascii(tiny, name="tiny")])
