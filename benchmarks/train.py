@@ -31,6 +31,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+import jax
+
 from benchmarks import env as env_benchmark
 from benchmarks.harness import ResultWriter, device_memory_bytes, keeping_rows, time_compiled, time_training_chunks
 from jaxcam import geodesic
@@ -100,6 +102,11 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
                planner_speedup=None if reference_rate is None else rate / reference_rate,
                network_speedup=network_speedup,
                device_memory_mb=None if memory is None else memory / 2**20)
+    # Each row compiles programs of its own. Kept, they add up: on the CPU the eighth row of
+    # `--networks authors cpu --num-buckets 1 3 --planners exact:1 incremental:2` died with LLVM's
+    # "Unable to allocate section memory" with 23 GB free (presumably the kernel's map count).
+    del setup, trainer, runner_state
+    jax.clear_caches()
     return rate, seconds
 
 
