@@ -123,3 +123,52 @@ def test_the_stay_prior_starts_from_the_fixed_camera():
     np.testing.assert_allclose(np.asarray(jax.nn.softmax(logits))[:, 0], 0.9, atol=0.02)  # KEEP
     with pytest.raises(ValueError, match="initial_stay_probability"):
         ExpoConfig(initial_stay_probability=1.0).validate()
+
+
+def _embed_then_convolve(params, crop, classes, strides):
+    """The reference MapEncoder: each map's embedding looked up per cell, concatenated, then the three convolutions
+    and the dense layer, written out with lax from the same parameters."""
+    crop = crop.astype(jnp.int32)
+    maps = crop[..., None] if isinstance(classes, int) else crop
+    tables = [params[f"Embed_{index}"]["embedding"] for index in range(maps.shape[-1])]
+    x = jnp.concatenate([jnp.take(table, maps[..., index], axis=0) for index, table in enumerate(tables)], axis=-1)
+    for index, stride in enumerate(strides):
+        layer = params[f"Conv_{index}"]
+        x = jax.lax.conv_general_dilated(x, layer["kernel"], (stride, stride), "VALID",
+                                         dimension_numbers=("NHWC", "HWIO", "NHWC")) + layer["bias"]
+        if index < 2:
+            x = jax.nn.relu(x)
+    x = x.reshape(x.shape[0], -1)
+    return jax.nn.relu(x @ params["Dense_0"]["kernel"] + params["Dense_0"]["bias"])
+
+
+@pytest.mark.parametrize("classes", [4, (4, 7)])
+def test_map_encoder_is_an_embedding_followed_by_convolutions(classes):
+    """The first layer folds the embedding tables into the convolution (one-hot maps): the function and its
+    gradients are those of the embedding lookup followed by the convolution, on the same parameters."""
+    from jaxcam.agents.networks import MapEncoder
+
+    strides = (2, 1, 1)
+    encoder = MapEncoder((8, 6, 4), strides, 16, 12, classes=classes)
+    rng = np.random.default_rng(3)
+    if isinstance(classes, int):
+        crop = rng.integers(0, classes, (BATCH, 20, 20))
+    else:
+        crop = np.stack([rng.integers(0, count, (BATCH, 20, 20)) for count in classes], axis=-1)
+    crop = jnp.asarray(crop, jnp.uint8)
+    params = encoder.init(jax.random.PRNGKey(0), crop)
+    # Random tables and kernels everywhere (biases too), so every class and channel matters.
+    leaves, tree = jax.tree_util.tree_flatten(params)
+    keys = jax.random.split(jax.random.PRNGKey(5), len(leaves))
+    params = jax.tree_util.tree_unflatten(tree, [jax.random.normal(key, leaf.shape) * 0.3
+                                                 for key, leaf in zip(keys, leaves, strict=True)])
+    np.testing.assert_allclose(encoder.apply(params, crop), _embed_then_convolve(params["params"], crop, classes,
+                                                                                  strides), rtol=1e-5, atol=1e-5)
+    weights = jax.random.normal(jax.random.PRNGKey(9), (BATCH, 12))
+    gradient = jax.grad(lambda p: jnp.sum(encoder.apply(p, crop) * weights))(params)
+    expected = jax.grad(lambda p: jnp.sum(_embed_then_convolve(p["params"], crop, classes, strides) * weights))(params)
+    for name, value in jax.tree_util.tree_leaves_with_path(gradient):
+        reference = expected
+        for key in name:
+            reference = reference[key.key]
+        np.testing.assert_allclose(value, reference, rtol=1e-4, atol=1e-4, err_msg=jax.tree_util.keystr(name))

@@ -80,12 +80,46 @@ def _orthogonal(scale: float):
     return nn.initializers.orthogonal(scale)
 
 
+class _EmbeddedConv(nn.Module):
+    """The first convolution of ``MapEncoder`` applied to the per-cell embeddings of class maps, computed
+    as a convolution of the maps' one-hot classes with ``embedding @ kernel``.
+
+    The same function and the same parameters (``kernel`` [k, k, embedded width, width] and ``bias``, as
+    ``nn.Conv`` makes them; the tables stay ``nn.Embed``'s): a cell's embedding is ``one_hot(class) @
+    table``, so the convolution of the embeddings is the convolution of the one-hot maps with the tables
+    folded into the kernel. It reads a few class channels in place of the embedding's width, and its
+    gradient reaches the tables through a dense product instead of the scatter-add of an embedding lookup,
+    which dominated the CPU's backward pass (docs/design/ppo.md, "The map encoder's first layer")."""
+
+    width: int
+    kernel_size: int
+    stride: int
+
+    @nn.compact
+    def __call__(self, maps, tables):
+        embedded_width = sum(table.shape[1] for table in tables)
+        kernel = self.param("kernel", _orthogonal(math.sqrt(2)),
+                            (self.kernel_size, self.kernel_size, embedded_width, self.width))
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.width,))
+        folded, start = [], 0
+        for table in tables:  # each map's slice of the kernel's input channels, times that map's table
+            stop = start + table.shape[1]
+            folded.append(jnp.einsum("ce,hweo->hwco", table, kernel[:, :, start:stop]))
+            start = stop
+        one_hot = jnp.concatenate([jax.nn.one_hot(maps[..., index], table.shape[0], dtype=kernel.dtype)
+                                   for index, table in enumerate(tables)], axis=-1)
+        convolved = jax.lax.conv_general_dilated(one_hot, jnp.concatenate(folded, axis=2), (self.stride, self.stride),
+                                                 "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        return convolved + bias
+
+
 class MapEncoder(nn.Module):
     """uint8[B, n, n] map crop -> float32[B, features] (ref ``MapCNN``: no ReLU after the last conv).
 
     A crop of several maps (uint8[B, n, n, M], e.g. occupancy and objects) embeds each map with
     its own table and concatenates the embeddings per cell (ref: ``occupancy_embedding`` and
-    ``object_embedding`` into one ``MapCNN``); ``classes`` is then a tuple, one per map."""
+    ``object_embedding`` into one ``MapCNN``); ``classes`` is then a tuple, one per map. The embedding
+    and the first convolution are one step (``_EmbeddedConv``: the same function and parameters)."""
 
     channels: tuple[int, int, int]
     strides: tuple[int, int, int]
@@ -96,14 +130,19 @@ class MapEncoder(nn.Module):
     @nn.compact
     def __call__(self, crop):
         crop = crop.astype(jnp.int32)
-        if isinstance(self.classes, int):
-            x = nn.Embed(self.classes, self.embedding_size)(crop)
-        else:
-            x = jnp.concatenate([nn.Embed(count, self.embedding_size)(crop[..., index])
-                                 for index, count in enumerate(self.classes)], axis=-1)
+        several = not isinstance(self.classes, int)
+        maps = crop if several else crop[..., None]
+        # A class outside its table reads zeros here (nn.Embed's lookup reads NaN); no map of jaxcam's has one.
+        tables = [nn.Embed(count, self.embedding_size).embedding for count in (self.classes if several else
+                                                                               (self.classes,))]
+        # Names as nn.Conv's would be, so the parameters are those of an embedding followed by nn.Conv.
+        x = None
         for index, (width, kernel, stride) in enumerate(zip(self.channels, (4, 3, 2), self.strides, strict=True)):
-            x = nn.Conv(width, (kernel, kernel), (stride, stride), padding="VALID",
-                        kernel_init=_orthogonal(math.sqrt(2)))(x)
+            if index == 0:
+                x = _EmbeddedConv(width, kernel, stride, name="Conv_0")(maps, tables)
+            else:
+                x = nn.Conv(width, (kernel, kernel), (stride, stride), padding="VALID",
+                            kernel_init=_orthogonal(math.sqrt(2)), name=f"Conv_{index}")(x)
             if index < 2:
                 x = nn.relu(x)
         x = x.reshape(x.shape[0], -1)
