@@ -5,9 +5,11 @@ Usage::
     python -m benchmarks.profile                                         # CPU: a small update
     python -m benchmarks.profile --num-envs 1024 --num-buckets 1 3 --top 25   # on a GPU
     python -m benchmarks.profile --env-step --num-envs 256 --num-steps 8 --num-buckets 3   # the env step alone
+    python -m benchmarks.profile --num-envs 36 --num-steps 128 --num-buckets 3 --network cpu   # the CPU preset's update
 
 Builds the config ``python -m jaxcam.train`` would (``--agent``, ``--family``, ``--split``,
-``--num-envs``, ``--num-steps``, ``--num-buckets``), runs one jitted PPO update to compile,
+``--num-envs``, ``--num-steps``, ``--num-buckets``; ``--network``: the camera network, the authors' or the CPU
+preset's, as in ``benchmarks.train``; ``--planner``), runs one jitted PPO update to compile,
 then traces the next one (``jax.profiler.trace`` with a Perfetto trace) and sums the time of
 every XLA operation (events that name an ``hlo_op``; loops and branches, whose time is their
 body's, are left out so nothing counts twice). Each operation is named by the innermost jaxcam
@@ -150,9 +152,13 @@ def env_step_rows(writer, arguments) -> None:
 
 def update_rows(writer, arguments) -> None:
     """The rows of one traced training update per ``--num-buckets``: the top operations and by source line."""
+    from benchmarks.train import NETWORKS, network_fields, parse_planner
+
+    planner, planning_stride = parse_planner(arguments.planner)
     for num_buckets in arguments.num_buckets:
         batch = arguments.num_envs * arguments.num_steps
         config = TrainConfig.flat(
+            **network_fields(NETWORKS[arguments.network]), planner=planner, planning_stride=planning_stride,
             agent=arguments.agent, family=arguments.family, split=arguments.split,
             num_scenes=arguments.num_scenes or None, num_envs=arguments.num_envs, num_steps=arguments.num_steps,
             num_buckets=num_buckets, num_train_episodes=32, total_frames=batch * 4, log_every=batch, eval_every=0,
@@ -160,7 +166,8 @@ def update_rows(writer, arguments) -> None:
             num_minibatches=min(PPOConfig.num_minibatches, arguments.num_envs)).validate()
         times, sources = profile(config)
         total = sum(times.values()) or 1.0
-        variant = (f"{arguments.agent}, {arguments.num_envs} envs x {arguments.num_steps} steps, "
+        variant = (f"{arguments.agent} ({arguments.network} network, planner {arguments.planner}), "
+                   f"{arguments.num_envs} envs x {arguments.num_steps} steps, "
                    f"{num_buckets} bucket(s), {arguments.family}/{arguments.split}")
         for rank, (operation, microseconds) in enumerate(times.most_common(arguments.top), 1):
             op_name, where = sources.get(operation, ("", ""))
@@ -188,7 +195,9 @@ def main(argv=None):
     parser.add_argument("--env-step", action="store_true",
                         help="trace the env step (occant planner + heuristic camera) instead of a training update")
     parser.add_argument("--planner", default="incremental:2", metavar="PLANNER:STRIDE",
-                        help="the --env-step planner (benchmarks.env's --planners; default incremental:2)")
+                        help="the planner (benchmarks.env's --planners; default incremental:2)")
+    parser.add_argument("--network", default="authors", choices=("authors", "cpu"),
+                        help="the update's camera network (benchmarks.train's --networks)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("profile", COLUMNS)
     writer.header()

@@ -89,7 +89,7 @@ class _EmbeddedConv(nn.Module):
     table``, so the convolution of the embeddings is the convolution of the one-hot maps with the tables
     folded into the kernel. It reads a few class channels in place of the embedding's width, and its
     gradient reaches the tables through a dense product instead of the scatter-add of an embedding lookup,
-    which dominated the CPU's backward pass (docs/design/ppo.md, "The map encoder's first layer")."""
+    which dominated the CPU's backward pass (docs/design/ppo.md, "XLA:CPU trap 2")."""
 
     width: int
     kernel_size: int
