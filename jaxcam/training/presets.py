@@ -1,10 +1,10 @@
 """Named starting points of ``python -m jaxcam.train --preset NAME``: a whole ``TrainConfig`` whose every field
 can still be changed by the options after it.
 
-``cpu``: EXPO on two CPU cores. Three training seeds vmapped in one process, the authors' camera reward
-(paper Eq. 1) and PPO rules on the houseexpo train bank, with a network and a step small enough that
-training, the final evaluation included, ends within 30 minutes on two cores, and two changes that made
-the short run learn: a 10x learning rate and a first policy that keeps the camera with the body
+``cpu``: EXPO on two CPU cores. Three training seeds in one process (on the CPU one after another), the
+authors' camera reward (paper Eq. 1) and PPO rules on the houseexpo train bank, with a network and a step
+small enough that training, the final evaluation included, ends within 30 minutes on two cores, and two
+changes that made the short run learn: a 10x learning rate and a first policy that keeps the camera with the body
 (``--learning-rate 2.5e-4 --initial-stay-probability None`` gives the authors' back). What was shrunk and
 what each change measured: docs/design/ppo.md, "The CPU preset". Its comparison with the rule cameras on
 200 houseexpo test episodes is ``python -m experiments.cpu_preset``.

@@ -3,8 +3,9 @@
 ``build(config)`` is cached per process (a resume, or a second run of the same config in one process,
 neither rebuilds nor recompiles). The runner state always carries a leading seed axis, ``[S, ...]``
 with S = ``--num-seeds`` (one seed is S = 1; PureJaxRL's ``vmap(train)(keys)``): the loop and the run
-directory have one code path for one seed and several. Only the compiled update differs: several
-seeds are vmapped (``ppo.Trainer.pure_update_seeds``), one runs unbatched (``one_seed_program`` says why).
+directory have one code path for one seed and several. Only the compiled update differs: on a GPU several
+seeds are vmapped (``ppo.Trainer.pure_update_seeds``), one runs unbatched (``one_seed_program`` says why);
+on the CPU each seed runs the unbatched update in turn (``each_seed_program`` says why).
 """
 
 from __future__ import annotations
@@ -110,6 +111,8 @@ def place(setup: Setup, runner_state):
 # The seed axis taken off and put back, each by a program of its own (data movement only, exact).
 _first_seed = jax.jit(lambda tree: seed_slice(tree, 0))
 _as_only_seed = jax.jit(add_seed_axis)
+_seed_slices = jax.jit(lambda tree, count: [seed_slice(tree, index) for index in range(count)], static_argnums=1)
+_stack_seeds = jax.jit(lambda trees: jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *trees))
 
 
 def one_seed_program(program):
@@ -129,10 +132,34 @@ def one_seed_program(program):
     return run
 
 
+def each_seed_program(program, num_seeds: int):
+    """``program`` of one seed's unbatched state as a program of ``num_seeds`` seeds (seed axis first, metrics
+    ``[count, seeds]``) that runs the seeds one after another: the CPU's form of several seeds.
+
+    XLA's CPU backend runs the vmapped seeds' convolution gradients (one batched kernel per seed) 3x slower
+    than the same seeds one by one (the preset's map encoder, 3 seeds x 192 crops: 441-454 ms against
+    149-151 ms; docs/design/ppo.md, "Several training seeds in one program"); on two cores no idle capacity
+    is left for the vmapped step to fill. Seed s gets the single run's unbatched update, so it trains as
+    ``--seed s`` alone would up to the vmapped initial state's float rounding."""
+    if num_seeds == 1:
+        return one_seed_program(program)
+
+    def run(runner_state, count):
+        states, rows = [], []
+        for state in _seed_slices(runner_state, num_seeds):
+            state, metrics = program(state, count)
+            states.append(state)
+            rows.append(metrics)
+        return _stack_seeds(states), jax.tree_util.tree_map(lambda *values: jnp.stack(values, axis=1), *rows)
+
+    return run
+
+
 def chunk_runner(setup: Setup) -> ChunkRunner:
     """``(runner_state, count) -> (runner_state, metrics[count, seeds])``: ``count <= K`` PPO updates
-    of every seed (the runner state seed axis first; several seeds vmapped, one by ``one_seed_program``);
-    its ``compile(runner_state)`` compiles ahead of the first chunk (``ChunkRunner``).
+    of every seed (the runner state seed axis first; on a GPU several seeds vmapped, one by
+    ``one_seed_program``; on the CPU each seed in turn, ``each_seed_program``); its
+    ``compile(runner_state)`` compiles ahead of the first chunk (``ChunkRunner``).
 
     On a GPU one jitted ``lax.scan`` of K (``updates_per_chunk``) updates serves every chunk,
     the shorter last one included: updates past ``count`` are skipped by a real branch (the
@@ -142,10 +169,9 @@ def chunk_runner(setup: Setup) -> ChunkRunner:
     epochs there.
     """
     trainer, size = setup.trainer, setup.updates_per_chunk
-    one_seed = setup.config.num_seeds == 1
-    pure_update = trainer.pure_update if one_seed else trainer.pure_update_seeds
-    if trainer.unroll_epochs:
-        update = AheadOfTime(jax.jit(pure_update))
+    num_seeds = setup.config.num_seeds
+    if trainer.unroll_epochs:  # the CPU: one seed's update, each seed in turn (each_seed_program)
+        update = AheadOfTime(jax.jit(trainer.pure_update))
 
         def run_one_by_one(runner_state, count):
             rows = []
@@ -157,35 +183,37 @@ def chunk_runner(setup: Setup) -> ChunkRunner:
         def compile_update(runner_state):
             update.compile(runner_state, setup.env_params)
 
-        program, compile_program = run_one_by_one, compile_update
-    else:
-        def run(runner_state, env_params, count):
-            def update(state):
-                return pure_update(state, env_params)
+        return ChunkRunner(each_seed_program(run_one_by_one, num_seeds),
+                           lambda runner_state: compile_update(_first_seed(runner_state)))
+    one_seed = num_seeds == 1
+    pure_update = trainer.pure_update if one_seed else trainer.pure_update_seeds
 
-            metrics_shape = jax.eval_shape(update, runner_state)[1]
+    def run(runner_state, env_params, count):
+        def update(state):
+            return pure_update(state, env_params)
 
-            def body(state, index):
-                return jax.lax.cond(index < count, update,
-                                    lambda s: (s, jax.tree_util.tree_map(lambda m: jnp.zeros(m.shape, m.dtype),
-                                                                         metrics_shape)), state)
+        metrics_shape = jax.eval_shape(update, runner_state)[1]
 
-            return jax.lax.scan(body, runner_state, jnp.arange(size))
+        def body(state, index):
+            return jax.lax.cond(index < count, update,
+                                lambda s: (s, jax.tree_util.tree_map(lambda m: jnp.zeros(m.shape, m.dtype),
+                                                                     metrics_shape)), state)
 
-        # No buffer donation: a Ctrl-C lands while a chunk runs, and the state it started from must
-        # still be readable then to be saved (the runner state is small next to the GPU's memory).
-        compiled = AheadOfTime(jax.jit(run))
+        return jax.lax.scan(body, runner_state, jnp.arange(size))
 
-        def run_chunk(runner_state, count):
-            return compiled(runner_state, setup.env_params, jnp.int32(count))
+    # No buffer donation: a Ctrl-C lands while a chunk runs, and the state it started from must
+    # still be readable then to be saved (the runner state is small next to the GPU's memory).
+    compiled = AheadOfTime(jax.jit(run))
 
-        def compile_chunk(runner_state):
-            compiled.compile(runner_state, setup.env_params, jnp.int32(size))
+    def run_chunk(runner_state, count):
+        return compiled(runner_state, setup.env_params, jnp.int32(count))
 
-        program, compile_program = run_chunk, compile_chunk
+    def compile_chunk(runner_state):
+        compiled.compile(runner_state, setup.env_params, jnp.int32(size))
+
     if one_seed:
-        return ChunkRunner(one_seed_program(program), lambda runner_state: compile_program(_first_seed(runner_state)))
-    return ChunkRunner(program, compile_program)
+        return ChunkRunner(one_seed_program(run_chunk), lambda runner_state: compile_chunk(_first_seed(runner_state)))
+    return ChunkRunner(run_chunk, compile_chunk)
 
 
 class AheadOfTime:
