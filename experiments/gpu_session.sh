@@ -146,10 +146,11 @@ run_stage() {
         --planners exact:1 incremental:2 ;;
     chunks)
       # Issue 27: the GPU's layout of the skips (one chunk: the whole batch when any build is unsettled) against
-      # nothing left out (active_chunks 0), one machine, one run (RESULTS "Still to run" 17).
+      # nothing left out (active_chunks 0), one machine, one run (RESULTS "Still to run" 17). The row with nothing
+      # left out runs first: twice the call's limit ended the stage before it.
       stage "${BENCH_LIMIT:-420}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
         --no-baseline --batches ${CHUNKS_BATCHES:-4096} --steps 32 --num-buckets 3 --planners incremental:2 \
-        --active-chunks 1 0 ;;
+        --active-chunks 0 1 ;;
     benchbuckettrain)
       # Training frames/s and compile time, bucketed against padded, and the profile of one update (top operations).
       stage "${BENCH_LIMIT:-300}" python -m benchmarks.train --batches 128 1024 4096 --num-train-episodes 64 \
