@@ -42,6 +42,7 @@ import jax
 
 from benchmarks.harness import ResultWriter, block, keeping_rows
 from benchmarks.traffic import hlo_sources, hlo_stacks, innermost_source
+from benchmarks.train import NETWORKS, network_fields, parse_planner
 from jaxcam.ppo import PPOConfig, seed_slice
 from jaxcam.training import TrainConfig, build, initial_runner_state
 
@@ -152,8 +153,6 @@ def env_step_rows(writer, arguments) -> None:
 
 def update_rows(writer, arguments) -> None:
     """The rows of one traced training update per ``--num-buckets``: the top operations and by source line."""
-    from benchmarks.train import NETWORKS, network_fields, parse_planner
-
     planner, planning_stride = parse_planner(arguments.planner)
     for num_buckets in arguments.num_buckets:
         batch = arguments.num_envs * arguments.num_steps
@@ -196,7 +195,7 @@ def main(argv=None):
                         help="trace the env step (occant planner + heuristic camera) instead of a training update")
     parser.add_argument("--planner", default="incremental:2", metavar="PLANNER:STRIDE",
                         help="the planner (benchmarks.env's --planners; default incremental:2)")
-    parser.add_argument("--network", default="authors", choices=("authors", "cpu"),
+    parser.add_argument("--network", default="authors", choices=sorted(NETWORKS),
                         help="the update's camera network (benchmarks.train's --networks)")
     arguments = parser.parse_args(argv)
     writer = ResultWriter("profile", COLUMNS)

@@ -9,7 +9,7 @@ import pytest
 
 from jaxcam import checkpoint
 from jaxcam.agents.learned import expo_camera, load_camera_policy, parameter_template
-from jaxcam.agents.networks import ExpoConfig, ExpoNetwork, count_parameters
+from jaxcam.agents.networks import ExpoConfig, ExpoNetwork, MapEncoder, count_parameters
 
 BATCH = 3
 
@@ -146,8 +146,6 @@ def _embed_then_convolve(params, crop, classes, strides):
 def test_map_encoder_is_an_embedding_followed_by_convolutions(classes):
     """The first layer folds the embedding tables into the convolution (one-hot maps): the function and its
     gradients are those of the embedding lookup followed by the convolution, on the same parameters."""
-    from jaxcam.agents.networks import MapEncoder
-
     strides = (2, 1, 1)
     encoder = MapEncoder((8, 6, 4), strides, 16, 12, classes=classes)
     rng = np.random.default_rng(3)
@@ -167,8 +165,5 @@ def test_map_encoder_is_an_embedding_followed_by_convolutions(classes):
     weights = jax.random.normal(jax.random.PRNGKey(9), (BATCH, 12))
     gradient = jax.grad(lambda p: jnp.sum(encoder.apply(p, crop) * weights))(params)
     expected = jax.grad(lambda p: jnp.sum(_embed_then_convolve(p["params"], crop, classes, strides) * weights))(params)
-    for name, value in jax.tree_util.tree_leaves_with_path(gradient):
-        reference = expected
-        for key in name:
-            reference = reference[key.key]
-        np.testing.assert_allclose(value, reference, rtol=1e-4, atol=1e-4, err_msg=jax.tree_util.keystr(name))
+    jax.tree_util.tree_map_with_path(lambda path, value, reference: np.testing.assert_allclose(
+        value, reference, rtol=1e-4, atol=1e-4, err_msg=jax.tree_util.keystr(path)), gradient, expected)

@@ -132,11 +132,10 @@ class MapEncoder(nn.Module):
         crop = crop.astype(jnp.int32)
         several = not isinstance(self.classes, int)
         maps = crop if several else crop[..., None]
+        counts = self.classes if several else (self.classes,)
         # A class outside its table reads zeros here (nn.Embed's lookup reads NaN); no map of jaxcam's has one.
-        tables = [nn.Embed(count, self.embedding_size).embedding for count in (self.classes if several else
-                                                                               (self.classes,))]
+        tables = [nn.Embed(count, self.embedding_size).embedding for count in counts]
         # Names as nn.Conv's would be, so the parameters are those of an embedding followed by nn.Conv.
-        x = None
         for index, (width, kernel, stride) in enumerate(zip(self.channels, (4, 3, 2), self.strides, strict=True)):
             if index == 0:
                 x = _EmbeddedConv(width, kernel, stride, name="Conv_0")(maps, tables)
