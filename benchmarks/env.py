@@ -30,7 +30,7 @@ counts, and ``traffic_bound_steps_per_second`` is the ceiling that makes.
 beside the incremental one on the 2x coarser planning grid (``AgentConfig.planner``,
 ``planning_stride``).
 
-``--active-chunks 1 0`` times the step once per ``geodesic.SweepLayout.active_chunks`` in the same run, the
+``--active-chunks 0 1`` times the step once per ``geodesic.SweepLayout.active_chunks`` in the same run, the
 backend's other settings kept: the chunks the skips of the settled builds' sweep and of the heuristic's
 wavefront run in (0 leaves nothing out). The default times the backend's own layout once.
 """

@@ -56,8 +56,9 @@ def run_shares(env, wrapped, camera, bucket_params, carry, steps: int):
             extent = jax.vmap(wrapped.env.scene_extent, in_axes=(0, None))(state.env, params)
             unexplored = jax.vmap(unexplored_point, in_axes=(0, 0, 0, None))(state.env.global_map, state.env.pose,
                                                                              extent, core)
-            chunks = geodesic.sweep_layout().active_chunks
-            shares.append(jnp.stack([runs.mean(), jnp.ceil(runs.sum() / chunk) / chunks, unexplored.mean()]))
+            chunks = geodesic.sweep_layout().active_chunks  # 0: nothing left out, every chunk runs
+            chunk_share = jnp.ceil(runs.sum() / chunk) / chunks if chunks else jnp.float32(1.0)
+            shares.append(jnp.stack([runs.mean(), chunk_share, unexplored.mean()]))
         carry, _ = step(bucket_params, carry, key)
         return carry, jnp.stack(shares)
 

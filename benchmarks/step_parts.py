@@ -21,8 +21,8 @@ counts, in-place updates by their windows) and XLA's own cost analysis (``xla_by
 which counts loops once and in-place scatters whole; see ``benchmarks/traffic.py``). The incremental
 planner's sweep round runs only the chunks of the batch that hold an unsettled build
 (``geodesic.relax_unsettled_cells``), a loop whose trip count the compiled program does not know, so
-the traffic counts one chunk (``SweepLayout.active_chunks``: a quarter of the envs on the CPU, all
-of them on the GPU); its time is what the step pays, and ``sweep round of every field`` is the round
+the traffic counts one chunk (``SweepLayout.active_chunks``: a quarter of the envs on the CPU; the GPU
+leaves none out); its time is what the step pays, and ``sweep round of every field`` is the round
 without the skip, on the same states. At the default ``--warmup`` of 24 steps, a multiple of
 ``replan_interval``, every env's build restarts at the measured step (the envs start together), so the
 round's row is the skip's worst case, every chunk run; the full step's scan covers the next steps too.

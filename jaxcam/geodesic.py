@@ -268,15 +268,14 @@ class SweepLayout:
     transposed_columns: bool  # sweep the columns as the rows of a transposed copy (else along axis 1 in place)
     precomputed_costs: bool  # read the packed step grid made once per call (_step_bits; else derive the steps per line)
     # Chunks ``active_only`` splits a vmapped batch into, running only those that hold an active member (the
-    # unsettled builds' sweep, the heuristic's wavefront); 1: the whole batch in place when any is active; 0:
-    # every member always (nothing left out: what the benchmarks compare the skips with).
-    active_chunks: int = 1
+    # unsettled builds' sweep, the heuristic's wavefront); 0: every member always (nothing left out).
+    active_chunks: int = 0
 
     def label(self) -> str:
         """How benchmark rows name it."""
         return (f"sweep unroll={self.rows_per_iteration}" + (" transposed" if self.transposed_columns else "")
                 + (" costs" if self.precomputed_costs else "")
-                + (f" chunks={self.active_chunks}" if self.active_chunks != 1 else ""))
+                + (f" chunks={self.active_chunks}" if self.active_chunks else ""))
 
 
 _LAYOUT_OVERRIDES: list = []
@@ -308,11 +307,13 @@ def sweep_layout() -> SweepLayout:
     needs one round per cell of the longest path (0.279 against 0.053 ms per converged field;
     it won only on 128 x 128 grids at 256 envs).
 
-    Settled fields (``relax_unsettled_cells``): on the CPU, running only the quarters of the batch
-    that hold an unsettled field made the full step 1.2-1.3x faster (256 envs); on the H100 the
-    same chunks made it 0.81x as fast (4,096 envs: 263 against 327 k env-steps/s, one machine),
-    since each chunk pays the sweep loop's latency again and the gathers cost bandwidth: 4 chunks
-    on the CPU, the whole batch at once on the GPU.
+    The skips of ``active_only`` (the settled builds' sweep, the heuristic's wavefront): on the CPU,
+    running only the quarters of the batch that hold an unsettled field made the full step 1.2-1.3x
+    faster (256 envs); on the H100 the same chunks made it 0.81x as fast (4,096 envs: 263 against
+    327 k env-steps/s, one machine), since each chunk pays the sweep loop's latency again and the
+    gathers cost bandwidth, and one chunk (the whole batch behind a branch when any member is
+    active) was 0.91x as fast as nothing left out (H200, 4,096 envs: 316 against 348 k, one run):
+    4 chunks on the CPU, nothing left out on the GPU.
     """
     if _LAYOUT_OVERRIDES:
         return _LAYOUT_OVERRIDES[-1]
@@ -325,7 +326,7 @@ def backend_sweep_layout(backend: str) -> SweepLayout:
         return SweepLayout(batch_minor=True, rows_per_iteration=1, transposed_columns=False, precomputed_costs=True,
                            active_chunks=4)
     return SweepLayout(batch_minor=False, rows_per_iteration=8, transposed_columns=True, precomputed_costs=True,
-                       active_chunks=1)
+                       active_chunks=0)
 
 
 _DISTANCE_CELLS_BATCH_MINOR = _batch_minor(_distance_cells_sweep)
@@ -418,10 +419,9 @@ def active_only(function, inactive):
     Unbatched, a ``lax.cond``. Under ``jax.vmap`` (a branch per member would run both branches for
     all), ``function`` runs on the active members only: they are sorted first and gathered into
     the backend's ``SweepLayout.active_chunks`` chunks, and only chunks that hold one run (a chunk's
-    spare slots read a clipped index and are written nowhere). With one chunk nothing is sorted or
-    gathered: the whole batch runs in place when any member is active, and a select keeps the
-    inactive members' ``inactive`` values; with none (0), ``function`` runs for every member and the
-    same select follows. ``inactive`` should be cheap: it runs for every member.
+    spare slots read a clipped index and are written nowhere). With none (0), ``function`` runs for
+    every member and a select keeps the inactive members' ``inactive`` values. ``inactive`` should be
+    cheap: it runs for every member.
     """
 
     @jax.custom_batching.custom_vmap
@@ -444,9 +444,6 @@ def active_only(function, inactive):
 
         if chunks == 0:
             return keep_inactive(jax.vmap(function)(*args)), everything_batched
-        if chunks == 1:
-            computed = lax.cond(jnp.any(active), jax.vmap(function), jax.vmap(inactive), *args)
-            return keep_inactive(computed), everything_batched
         chunk = active_chunk_size(axis_size)
         order = jnp.argsort(~active, stable=True).astype(jnp.int32)
         order = jnp.concatenate([order, jnp.full(chunk * chunks - axis_size, axis_size, jnp.int32)])
@@ -471,8 +468,8 @@ def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple
     A field the last call did not lower is a fixed point of the relaxation on that call's ``free``,
     and it stays one on any ``free`` that has lost cells since (its values bound every remaining
     edge), so leaving it out gives the same values, bit for bit, as relaxing it. Under ``jax.vmap``
-    only the unsettled fields run (``active_only``: in chunks on the CPU, the whole batch when any
-    is unsettled on the GPU): the anytime planner's fields settle in 2-4 of their 8 rounds
+    only the unsettled fields run (``active_only``, in chunks, on the CPU; the GPU's layout leaves
+    none out, which it measured faster): the anytime planner's fields settle in 2-4 of their 8 rounds
     (docs/design/geodesic.md), so most of the rounds it paid for changed nothing.
     """
     kernel, masked, free = _rounds_kernel(distance_cells, free, rounds)

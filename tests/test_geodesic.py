@@ -96,13 +96,14 @@ LAYOUTS = {
                                 precomputed_costs=True),
     # Nothing left out (the benchmarks' comparison for the skips of geodesic.active_only).
     "every member": dataclasses.replace(geodesic.backend_sweep_layout("cpu"), active_chunks=0),
-    # The GPU's way through geodesic.active_only (the whole batch at once) and its transposed columns, in
-    # blocks of 2 lines: XLA's CPU compiler takes 5-8 s per program for the GPU's 8-line blocks (0.5 s for 2,
-    # 1 s for 4), and the unsettled kernel's tests compile a dozen; the [gpu] cases test the 8-line values.
-    "gpu chunks": dataclasses.replace(geodesic.backend_sweep_layout("gpu"), rows_per_iteration=2),
+    # The GPU's layout (batch-major, transposed columns) through geodesic.active_only's chunks (the GPU itself
+    # leaves none out), in blocks of 2 lines: XLA's CPU compiler takes 5-8 s per program for the GPU's 8-line
+    # blocks (0.5 s for 2, 1 s for 4), and the unsettled kernel's tests compile a dozen; the [gpu] cases test
+    # the 8-line values.
+    "gpu chunks": dataclasses.replace(geodesic.backend_sweep_layout("gpu"), rows_per_iteration=2, active_chunks=2),
 }
 BACKEND_LAYOUTS = ("cpu", "gpu")
-# The backends' ways through the unsettled kernel (chunks on the CPU, the whole batch on the GPU).
+# Chunks in both layouts (batch-minor, batch-major); "every member" is the GPU's way (nothing left out).
 BACKEND_CHUNKS = ("cpu", "gpu chunks")
 # The bounded kernel computes in int16 fixed point up to R = 190 and in float32 beyond.
 PRECISIONS = ("int16", "float32")
@@ -223,11 +224,12 @@ def jitted_unsettled(layout, batch_axes):
 
 
 def test_the_backend_layouts_take_both_ways_through_the_unsettled_kernel():
-    # The tests below run both backends' layouts, so both ways are checked: chunks on the CPU, the whole batch
-    # in place on the GPU.
+    # The tests below run both backends' layouts, so both ways are checked: chunks on the CPU, every member on
+    # the GPU, and chunks in the GPU's batch-major layout.
     assert geodesic.backend_sweep_layout("cpu").active_chunks > 1
-    assert geodesic.backend_sweep_layout("gpu").active_chunks == 1
-    assert LAYOUTS["gpu chunks"].active_chunks == 1 and LAYOUTS["gpu chunks"].transposed_columns
+    assert geodesic.backend_sweep_layout("gpu").active_chunks == 0
+    assert LAYOUTS["gpu chunks"].active_chunks > 1 and not LAYOUTS["gpu chunks"].batch_minor
+    assert LAYOUTS["gpu chunks"].transposed_columns
 
 
 @pytest.mark.parametrize("layout", (*BACKEND_CHUNKS, "every member"))
