@@ -19,8 +19,13 @@ Reads each run's final evaluation (``runs/NAME/final_<family>.json``, 3-ON, 5 se
 - ``motor_use.md``: camera-motor use with and without the turn penalty (paper 5.70 % / 12.41 %);
 - ``all_runs.md``: every run found, with its options, beside the rule-based cameras (the
   investigation runs, such as the stay prior, appear only here);
+- ``expo_3seeds.md``: EXPO + occant with the authors' reward and settings (``expo-occant-3seeds``), each
+  training seed and their mean, beside the fixed and the heuristic camera on the same episodes and
+  evaluation seeds (``expo_3seeds_baseline_<family>.json``, ``python -m experiments.planner_table``; the
+  command is in ``BASELINE_COMMAND``), with the paired difference to the fixed camera per episode;
 - ``expo_learning_curves.png``: the training curves of every run found;
-- ``runs/NAME/``: each run's small files (config, metrics, final tables), kept as evidence.
+- ``runs/NAME/``: each run's small files (config, metrics, final tables; each training seed's in
+  ``seed-<s>/``), kept as evidence.
 
 A run that is missing is listed as not run, never filled in.
 """
@@ -33,6 +38,8 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
+
 DEFAULT_RESULTS = Path("experiments/results")
 RUNS_FILE = Path("experiments/expo_runs.txt")
 FAMILIES = ("houseexpo", "transfer")
@@ -43,7 +50,13 @@ ABLATIONS = (("expo-occant", "EXPO + occant (full)"), ("expo-occant-no-map-input
              ("expo-occant-no-area-reward", "w/o area reward"), ("expo-occant-no-turn-penalty", "w/o turn penalty"))
 METRICS = ("spl", "ppl", "success", "progress", "motor_use")
 SMALL_FILES = ("config.json", "metrics.jsonl", "checkpoint.json", "final_houseexpo.md", "final_houseexpo.json",
-               "final_transfer.md", "final_transfer.json", "learning_curves.png")
+               "final_transfer.md", "final_transfer.json", "final_large.md", "final_large.json", "learning_curves.png")
+SEEDED_RUN = "expo-occant-3seeds"  # the authors' reward and PPO settings, 3 training seeds in one process
+SEEDED_FAMILIES = ("houseexpo", "transfer", "large")
+SEEDED_METRICS = (*METRICS, "camera_return")
+BASELINE_COMMAND = ("python -m experiments.planner_table --family {family} --num-episodes 500 --seeds 0 1 "
+                    "--batch-size 250 --found-rule agent --agents occant+fixed occant+heuristic --resume "
+                    "--out experiments/results/expo_3seeds_baseline_{family}")
 
 
 def run_options() -> dict[str, str]:
@@ -68,6 +81,56 @@ def rule_rows(results: Path, family: str) -> dict:
     if not path.exists():
         return {}
     return {row["agent"]: row for row in json.loads(path.read_text())["results"]}
+
+
+def seed_rows(runs: Path, name: str, family: str) -> list[dict]:
+    """Each training seed's final evaluation of a several-seed run (``runs/NAME/seed-<s>/``), in seed order."""
+    paths = sorted((runs / name).glob(f"seed-*/final_{family}.json"), key=lambda path: int(path.parent.name[5:]))
+    return [json.loads(path.read_text())["results"][0] for path in paths]
+
+
+def paired_difference(rows: list[dict], reference: dict, metric: str) -> str:
+    """``rows``' mean per-episode ``metric`` less ``reference``'s, in points, ± its standard error over episodes
+    (the same episodes: the per-episode values are each run's means over its evaluation seeds)."""
+    values = (np.mean([row["per_episode"][metric] for row in rows], axis=0)
+              - np.asarray(reference["per_episode"][metric]))
+    return f"{100 * values.mean():+.1f} ± {100 * values.std(ddof=1) / np.sqrt(values.size):.1f}"
+
+
+def seeded_section(runs: Path, results: Path, family: str) -> str:
+    """One family's table of ``SEEDED_RUN`` beside the rule cameras evaluated on its episodes and seeds."""
+    row, seeds = final(runs, SEEDED_RUN, family), seed_rows(runs, SEEDED_RUN, family)
+    if row is None or not seeds:
+        return f"## {family} test\n\nnot run"
+    path = results / f"expo_3seeds_baseline_{family}.json"
+    rules = json.loads(path.read_text())["results"] if path.exists() else []
+    rules = [rule for rule in rules if (rule["episode_set"], rule["seeds"]) == (row["episode_set"], row["seeds"])]
+    references = {camera: next((rule for rule in rules if rule["agent"] == f"occant+{camera}"), None)
+                  for camera in ("fixed", "heuristic")}
+    compared = (("spl", "fixed"), ("success", "fixed"), ("spl", "heuristic"))
+    header = ("| agent | " + " | ".join(m.replace("_", " ").upper() if m in ("spl", "ppl") else m.replace("_", " ")
+                                       for m in SEEDED_METRICS)
+              + " | " + " | ".join(f"{metric.upper() if metric == 'spl' else metric} - {camera}"
+                                   for metric, camera in compared) + " |")
+    lines = [header, "|---" * (len(SEEDED_METRICS) + len(compared) + 1) + "|"]
+    labelled = [(rule["agent"], [rule]) for rule in rules]
+    labelled += [(f"occant+expo, training seed {seed}", [seed_row])
+                 for seed, seed_row in zip(row["training_seeds"], seeds, strict=True)]
+    labelled.append((f"**occant+expo, {len(seeds)} training seeds**", seeds))
+    for label, members in labelled:
+        summary = row if len(members) > 1 else members[0]
+        values = " | ".join(f"{summary[m]:.1f} ± {summary[m + '_std']:.1f}" for m in SEEDED_METRICS)
+        differences = " | ".join(
+            "-" if references[camera] is None or members == [references[camera]]
+            else paired_difference(members, references[camera], metric) for metric, camera in compared)
+        lines.append(f"| {label} | {values} | {differences} |")
+    note = (f"{row['num_episodes']} test episodes (set {row['episode_set']}) x evaluation seeds {row['seeds']}. "
+            "The rule cameras' ± is over the evaluation seeds (they are deterministic: 0.0); a training seed's is "
+            f"over its evaluation seeds; the {len(seeds)} seeds' row is the mean ± std over the training seeds. "
+            "Differences: per episode, mean ± its standard error over the episodes.")
+    if not rules:
+        note += f" No rule cameras on these episodes yet: `{BASELINE_COMMAND.format(family=family)}` makes them."
+    return f"## {family} test\n\n" + "\n".join(lines) + "\n\n" + note
 
 
 def cells(row: dict | None, metrics=METRICS[:4]) -> str:
@@ -163,16 +226,21 @@ def main(argv=None) -> int:
             ("EXPO + occant, no turn penalty", final(runs, "expo-occant-no-turn-penalty", "houseexpo"))]
     write(results, "motor_use.md", "Camera-motor use with and without the turn penalty (paper: 5.70 % and 12.41 %)",
           table(rows, ("motor_use", "spl")), command)
+    write(results, "expo_3seeds.md", "EXPO + occant with the authors' reward and settings, 3 training seeds, "
+          "beside the rule cameras on the same episodes",
+          "\n\n".join(seeded_section(runs, results, family) for family in SEEDED_FAMILIES), command)
     write(results, "all_runs.md", "Every training run (houseexpo test; camera return = summed camera reward per "
           "episode)", all_runs_table(runs, found, results), command)
     for name in found:
         target = results / "runs" / name
         if target.resolve() == (runs / name).resolve():
             continue  # rebuilt from the committed evidence (--runs experiments/results/runs)
-        target.mkdir(parents=True, exist_ok=True)
-        for file in SMALL_FILES:
-            if (runs / name / file).exists():
-                shutil.copy2(runs / name / file, target / file)
+        for source in (runs / name, *sorted((runs / name).glob("seed-*"))):
+            destination = target / source.relative_to(runs / name)
+            destination.mkdir(parents=True, exist_ok=True)
+            for file in SMALL_FILES:
+                if (source / file).exists():
+                    shutil.copy2(source / file, destination / file)
     try:
         from jaxcam.viz import learning_curves_figure
     except ImportError:

@@ -49,8 +49,6 @@ SCRATCH = Path("build/paper")
 # run's curves are its seeds' directories.
 PARTIAL_RUNS = {
     "expo_occant_h100_partial": ((".",), ("EXPO + occant (H100, stopped at 688k frames)",)),
-    "expo_occant_3seeds_h100_partial": (("seed-0", "seed-1", "seed-2"),
-                                        ("seed 0 (authors' reward, stopped at 599k frames)", "seed 1", "seed 2")),
     "expo_cpu_10x_partial": (("seed-0", "seed-1", "seed-2"),
                              ("seed 0 (--preset cpu, 10x frames, stopped at 240k)", "seed 1", "seed 2")),
 }

@@ -49,6 +49,37 @@ def test_expo_tables_name_missing_runs_and_list_every_run(tmp_path):
     assert _table_body((results / "table1_planners.md").read_text()) == _table_body(table1)
 
 
+def test_expo_tables_set_the_seeded_run_beside_rule_cameras_on_its_own_episodes(tmp_path):
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    run = runs / expo_tables.SEEDED_RUN
+    same = {"num_episodes": 2, "seeds": [0, 1], "episode_set": "abc", "camera_return": 600.0, "camera_return_std": 1.0}
+    for seed, spls in enumerate(([0.8, 0.6], [0.9, 0.7], [1.0, 0.8])):
+        (run / f"seed-{seed}").mkdir(parents=True)
+        (run / f"seed-{seed}" / "final_houseexpo.json").write_text(json.dumps({"results": [_summary(
+            "occant+expo", "houseexpo", 100 * np.mean(spls), **same,
+            per_episode={"spl": spls, "success": [1.0, 1.0]})]}))
+    (run / "config.json").write_text("{}")
+    (run / "metrics.jsonl").write_text(json.dumps({"frames": 16384, "episode_return": 10.0, "success": 0.5,
+                                                   "spl": 0.4, "motor_use": 0.2, "episodes_done": 3}) + "\n")
+    (run / "final_houseexpo.json").write_text(json.dumps(
+        {"results": [_summary("occant+expo (3 training seeds)", "houseexpo", 80.0, **same, training_seeds=[0, 1, 2])]}))
+    results.mkdir()
+    fixed = _summary("occant+fixed", "houseexpo", 55.0, **same, per_episode={"spl": [0.7, 0.4], "success": [1.0, 0.0]})
+    other = _summary("occant+heuristic", "houseexpo", 50.0, **{**same, "episode_set": "other"})
+    (results / "expo_3seeds_baseline_houseexpo.json").write_text(json.dumps({"results": [fixed, other]}))
+
+    assert expo_tables.main(["--runs", str(runs), "--results", str(results)]) == 0
+
+    text = (results / "expo_3seeds.md").read_text()
+    # SPL per episode: the seeds' mean 0.9 and 0.7 against 0.7 and 0.4: +20 and +30 points, mean +25, s.e. 5.
+    assert "| **occant+expo, 3 training seeds** | 80.0 ± 0.5" in text and "| +25.0 ± 5.0 | +50.0 ± 50.0 | - |" in text
+    assert "| occant+expo, training seed 2 | 90.0 ± 0.5" in text and "| +35.0 ± 5.0 |" in text
+    assert "| occant+fixed | 55.0 ± 0.5" in text and "| - | - | - |" in text
+    assert "occant+heuristic" not in text  # evaluated on other episodes: left out, never compared
+    assert "## large test\n\nnot run" in text
+    assert (results / "runs" / expo_tables.SEEDED_RUN / "seed-1" / "final_houseexpo.json").exists()
+
+
 def test_expo_tables_without_runs_exits_2(tmp_path, capsys):
     assert expo_tables.main(["--runs", str(tmp_path / "none"), "--results", str(tmp_path)]) == 2
     assert "no training run" in capsys.readouterr().err

@@ -99,7 +99,8 @@ def test_seed_summary_is_the_mean_and_spread_over_training_seeds(tmp_path):
         directory.mkdir()
         result = {"agent": f"occant+expo (seed-{seed})", "family": "transfer", "split": "test", "num_goals": 3,
                   "num_episodes": 10, "seeds": [0, 1], "num_steps": 500, "episode_set": "x", "seconds": 1.0,
-                  "device": "cpu", "curves": {"explored_area": [float(seed)] * 3}}
+                  "device": "cpu", "curves": {"explored_area": [float(seed)] * 3},
+                  "per_episode": {"spl": [spl / 100, 0.0]}}
         for name in (*evaluate.METRICS, "camera_return"):
             result[name], result[f"{name}_std"] = spl, 1.0
         (directory / "final_transfer.json").write_text(json.dumps({"command": "c", "results": [result]}))
@@ -109,4 +110,5 @@ def test_seed_summary_is_the_mean_and_spread_over_training_seeds(tmp_path):
     assert saved["spl_std"] == pytest.approx(np.std([60.0, 70.0, 80.0]))
     assert saved["spl_per_training_seed"] == [60.0, 70.0, 80.0]
     assert saved["curves"]["explored_area"] == [1.0, 1.0, 1.0]
+    assert saved["per_episode"]["spl"] == pytest.approx([0.7, 0.0])  # not the first seed's
     assert "3 training seeds" in (tmp_path / "final_transfer.md").read_text()

@@ -146,6 +146,9 @@ def write_seed_summary(config: TrainConfig) -> dict:
             summary[f"{name}_per_training_seed"] = values.tolist()
         summary["curves"] = {name: np.mean([row["curves"][name] for row in rows], axis=0).tolist()
                              for name in rows[0]["curves"]}
+        if all("per_episode" in row for row in rows):  # the training seeds' mean, as each seed's is its seeds'
+            summary["per_episode"] = {name: np.round(np.mean([row["per_episode"][name] for row in rows], axis=0),
+                                                     4).tolist() for name in rows[0]["per_episode"]}
         # Rerunning the finished run's command rewrites this table from the seeds' own final tables.
         command = shortest_command(config)
         table = Path(config.out) / f"final_{family}"
