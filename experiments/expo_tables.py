@@ -22,7 +22,8 @@ Reads each run's final evaluation (``runs/NAME/final_<family>.json``, 3-ON, 5 se
 - ``expo_3seeds.md``: EXPO + occant with the authors' reward and settings (``expo-occant-3seeds``), each
   training seed and their mean, beside the fixed and the heuristic camera on the same episodes and
   evaluation seeds (``expo_3seeds_baseline_<family>.json``, ``python -m experiments.planner_table``; the
-  command is in ``BASELINE_COMMAND``), with the paired difference to the fixed camera per episode;
+  command is in ``BASELINE_COMMAND``), with the paired differences per episode, and ``expo_3seeds.png``
+  (SPL and camera return per family, each training seed a dot);
 - ``expo_learning_curves.png``: the training curves of every run found;
 - ``runs/NAME/``: each run's small files (config, metrics, final tables; each training seed's in
   ``seed-<s>/``), kept as evidence.
@@ -131,6 +132,44 @@ def seeded_section(runs: Path, results: Path, family: str) -> str:
     if not rules:
         note += f" No rule cameras on these episodes yet: `{BASELINE_COMMAND.format(family=family)}` makes them."
     return f"## {family} test\n\n" + "\n".join(lines) + "\n\n" + note
+
+
+def seeded_figure(runs: Path, results: Path, path: Path) -> bool:
+    """``SEEDED_RUN``'s SPL and camera return beside the rule cameras on the same episodes, one column per family
+    (each training seed a dot on EXPO's bar, the mean the bar); False when nothing is there to draw."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    families = [family for family in SEEDED_FAMILIES if final(runs, SEEDED_RUN, family) is not None]
+    if not families:
+        return False
+    figure, axes = plt.subplots(2, len(families), figsize=(4.2 * len(families), 6.4), squeeze=False)
+    for column, family in enumerate(families):
+        row, seeds = final(runs, SEEDED_RUN, family), seed_rows(runs, SEEDED_RUN, family)
+        path_ = results / f"expo_3seeds_baseline_{family}.json"
+        rules = json.loads(path_.read_text())["results"] if path_.exists() else []
+        rules = {rule["agent"].split("+")[1]: rule for rule in rules
+                 if (rule["episode_set"], rule["seeds"]) == (row["episode_set"], row["seeds"])}
+        labels = [camera for camera in ("fixed", "heuristic") if camera in rules] + ["EXPO"]
+        for axis, metric, name in ((axes[0][column], "spl", "SPL (%)"), (axes[1][column], "camera_return",
+                                                                         "camera return")):
+            values = [rules[camera][metric] for camera in labels[:-1]] + [row[metric]]
+            axis.bar(labels, values, color=["0.65", "0.45", "tab:blue"][-len(labels):])
+            axis.plot([len(labels) - 1] * len(seeds), [seed[metric] for seed in seeds], "o", color="black",
+                      markersize=4, label="training seeds")
+            low = min(values + [seed[metric] for seed in seeds])
+            axis.set_ylim(bottom=max(0.0, low - 0.15 * abs(low)) if metric == "spl" else None)
+            axis.set_ylabel(name)
+            axis.grid(axis="y", alpha=0.3)
+        axes[0][column].set_title(f"{family} test ({row['num_episodes']} episodes x {len(row['seeds'])} seeds)")
+    axes[0][0].legend(fontsize=8)
+    figure.suptitle("EXPO + occant, the authors' reward, 3 training seeds, beside the rule cameras")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return True
 
 
 def cells(row: dict | None, metrics=METRICS[:4]) -> str:
@@ -248,6 +287,8 @@ def main(argv=None) -> int:
     else:
         learning_curves_figure([runs / name for name in found], results / "expo_learning_curves.png", labels=found)
         print(f"written {results / 'expo_learning_curves.png'}")
+        if seeded_figure(runs, results, results / "expo_3seeds.png"):
+            print(f"written {results / 'expo_3seeds.png'}")
     missing = sorted(set(run_names()) - set(found))
     if missing:
         print(f"not run yet: {', '.join(missing)}", file=sys.stderr)

@@ -78,6 +78,7 @@ def test_expo_tables_set_the_seeded_run_beside_rule_cameras_on_its_own_episodes(
     assert "occant+heuristic" not in text  # evaluated on other episodes: left out, never compared
     assert "## large test\n\nnot run" in text
     assert (results / "runs" / expo_tables.SEEDED_RUN / "seed-1" / "final_houseexpo.json").exists()
+    assert (results / "expo_3seeds.png").stat().st_size > 0
 
 
 def test_expo_tables_without_runs_exits_2(tmp_path, capsys):
