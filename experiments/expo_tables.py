@@ -98,14 +98,19 @@ def paired_difference(rows: list[dict], reference: dict, metric: str) -> str:
     return f"{100 * values.mean():+.1f} ± {100 * values.std(ddof=1) / np.sqrt(values.size):.1f}"
 
 
+def matched_rules(results: Path, family: str, row: dict) -> list[dict]:
+    """The rule cameras of ``expo_3seeds_baseline_<family>.json`` evaluated on ``row``'s episodes and seeds."""
+    path = results / f"expo_3seeds_baseline_{family}.json"
+    rules = json.loads(path.read_text())["results"] if path.exists() else []
+    return [rule for rule in rules if (rule["episode_set"], rule["seeds"]) == (row["episode_set"], row["seeds"])]
+
+
 def seeded_section(runs: Path, results: Path, family: str) -> str:
     """One family's table of ``SEEDED_RUN`` beside the rule cameras evaluated on its episodes and seeds."""
     row, seeds = final(runs, SEEDED_RUN, family), seed_rows(runs, SEEDED_RUN, family)
     if row is None or not seeds:
         return f"## {family} test\n\nnot run"
-    path = results / f"expo_3seeds_baseline_{family}.json"
-    rules = json.loads(path.read_text())["results"] if path.exists() else []
-    rules = [rule for rule in rules if (rule["episode_set"], rule["seeds"]) == (row["episode_set"], row["seeds"])]
+    rules = matched_rules(results, family, row)
     references = {camera: next((rule for rule in rules if rule["agent"] == f"occant+{camera}"), None)
                   for camera in ("fixed", "heuristic")}
     compared = (("spl", "fixed"), ("success", "fixed"), ("spl", "heuristic"))
@@ -148,15 +153,13 @@ def seeded_figure(runs: Path, results: Path, path: Path) -> bool:
     figure, axes = plt.subplots(2, len(families), figsize=(4.2 * len(families), 6.4), squeeze=False)
     for column, family in enumerate(families):
         row, seeds = final(runs, SEEDED_RUN, family), seed_rows(runs, SEEDED_RUN, family)
-        path_ = results / f"expo_3seeds_baseline_{family}.json"
-        rules = json.loads(path_.read_text())["results"] if path_.exists() else []
-        rules = {rule["agent"].split("+")[1]: rule for rule in rules
-                 if (rule["episode_set"], rule["seeds"]) == (row["episode_set"], row["seeds"])}
+        rules = {rule["agent"].split("+")[1]: rule for rule in matched_rules(results, family, row)}
         labels = [camera for camera in ("fixed", "heuristic") if camera in rules] + ["EXPO"]
         for axis, metric, name in ((axes[0][column], "spl", "SPL (%)"), (axes[1][column], "camera_return",
                                                                          "camera return")):
             values = [rules[camera][metric] for camera in labels[:-1]] + [row[metric]]
-            axis.bar(labels, values, color=["0.65", "0.45", "tab:blue"][-len(labels):])
+            axis.bar(labels, values, color=[{"fixed": "0.65", "heuristic": "0.45"}.get(label, "tab:blue")
+                                            for label in labels])
             axis.plot([len(labels) - 1] * len(seeds), [seed[metric] for seed in seeds], "o", color="black",
                       markersize=4, label="training seeds")
             low = min(values + [seed[metric] for seed in seeds])
