@@ -1,5 +1,6 @@
-"""The benchmark harness keeps the rows measured when a time limit stops the run."""
+"""The benchmark harness keeps the rows measured when a time limit stops the run; the benchmarks parse and check."""
 
+import json
 import os
 import signal
 
@@ -43,4 +44,17 @@ def test_chunk_setting_traces_the_step_in_the_named_chunks_and_labels_the_row():
     assert chunk_setting(4)[1] == ", skips in 4 chunks (active_chunks=4)"
     with pytest.raises(SystemExit) as error:  # argparse's exit code 2, before anything is built
         main(["--active-chunks", "-1"])
+    assert error.value.code == 2
+
+
+def test_heuristic_kernel_benchmark_checks_its_variants_agree_and_writes_rows(tmp_path, monkeypatch):
+    from benchmarks import harness, heuristic_kernel
+
+    monkeypatch.setattr(harness.ResultWriter.write, "__defaults__", (tmp_path,))
+    heuristic_kernel.main(["--num-envs", "2", "--ball-chunks", "9", "4", "--repeats", "1"])
+    rows = [json.loads(line) for line in (tmp_path / "heuristic_kernel.jsonl").read_text().splitlines()]
+    assert [row["kernel"] for row in rows] == ["bounded, 9 squares", "bounded, 4 squares", "distance_field cut at R"]
+    assert all(row["us_per_env"] > 0 for row in rows)
+    with pytest.raises(SystemExit) as error:
+        heuristic_kernel.main(["--ball-chunks", "0"])
     assert error.value.code == 2
