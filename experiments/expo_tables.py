@@ -84,6 +84,11 @@ def rule_rows(results: Path, family: str) -> dict:
     return {row["agent"]: row for row in json.loads(path.read_text())["results"]}
 
 
+def column_label(metric: str) -> str:
+    """A metric's column header: SPL and PPL in capitals, the others in words."""
+    return metric.upper() if metric in ("spl", "ppl") else metric.replace("_", " ")
+
+
 def seed_rows(runs: Path, name: str, family: str) -> list[dict]:
     """Each training seed's final evaluation of a several-seed run (``runs/NAME/seed-<s>/``), in seed order."""
     paths = sorted((runs / name).glob(f"seed-*/final_{family}.json"), key=lambda path: int(path.parent.name[5:]))
@@ -114,10 +119,8 @@ def seeded_section(runs: Path, results: Path, family: str) -> str:
     references = {camera: next((rule for rule in rules if rule["agent"] == f"occant+{camera}"), None)
                   for camera in ("fixed", "heuristic")}
     compared = (("spl", "fixed"), ("success", "fixed"), ("spl", "heuristic"))
-    header = ("| agent | " + " | ".join(m.replace("_", " ").upper() if m in ("spl", "ppl") else m.replace("_", " ")
-                                       for m in SEEDED_METRICS)
-              + " | " + " | ".join(f"{metric.upper() if metric == 'spl' else metric} - {camera}"
-                                   for metric, camera in compared) + " |")
+    header = ("| agent | " + " | ".join(column_label(m) for m in SEEDED_METRICS) + " | "
+              + " | ".join(f"{column_label(metric)} - {camera}" for metric, camera in compared) + " |")
     lines = [header, "|---" * (len(SEEDED_METRICS) + len(compared) + 1) + "|"]
     labelled = [(rule["agent"], [rule]) for rule in rules]
     labelled += [(f"occant+expo, training seed {seed}", [seed_row])
@@ -189,8 +192,7 @@ def _reduced(row: dict | None) -> str:
 
 
 def table(rows, metrics=METRICS[:4]) -> str:
-    header = "| agent | " + " | ".join(m.replace("_", " ").upper() if m in ("spl", "ppl") else m.replace("_", " ")
-                                      for m in metrics) + " |"
+    header = "| agent | " + " | ".join(column_label(m) for m in metrics) + " |"
     lines = [header, "|---" * (len(metrics) + 1) + "|"]
     lines += [f"| {label}{_reduced(row)} | {cells(row, metrics)} |" for label, row in rows]
     return "\n".join(lines)
