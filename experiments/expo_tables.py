@@ -16,7 +16,9 @@ Reads each run's final evaluation (``runs/NAME/final_<family>.json``, 3-ON, 5 se
   EXPO, houseexpo test and transfer (paper Table 1, planner rows);
 - ``table3_with_expo.md``: Table 3's rule-based rows with the learned row beside them;
 - ``table2_ablations.md``: EXPO + occant and its six ablations on houseexpo test;
-- ``motor_use.md``: camera-motor use with and without the turn penalty (paper 5.70 % / 12.41 %);
+- ``motor_use.md``: camera-motor use with and without the turn penalty (paper 5.70 % / 12.41 %): the authors'
+  reward's 3-seed runs (``expo-occant-3seeds``, ``expo-occant-no-turn-penalty-3seeds``) on the same episodes,
+  then the old reward's one-seed runs;
 - ``all_runs.md``: every run found, with its options, beside the rule-based cameras (the
   investigation runs, such as the stay prior, appear only here);
 - ``expo_3seeds.md``: EXPO + occant with the authors' reward and settings (``expo-occant-3seeds``), each
@@ -53,6 +55,7 @@ METRICS = ("spl", "ppl", "success", "progress", "motor_use")
 SMALL_FILES = ("config.json", "metrics.jsonl", "checkpoint.json", "final_houseexpo.md", "final_houseexpo.json",
                "final_transfer.md", "final_transfer.json", "final_large.md", "final_large.json", "learning_curves.png")
 SEEDED_RUN = "expo-occant-3seeds"  # the authors' reward and PPO settings, 3 training seeds in one process
+UNPENALISED_RUN = "expo-occant-no-turn-penalty-3seeds"  # the same without the turn penalty
 SEEDED_FAMILIES = ("houseexpo", "transfer", "large")
 SEEDED_METRICS = (*METRICS, "camera_return")
 BASELINE_COMMAND = ("python -m experiments.planner_table --family {family} --num-episodes 500 --seeds 0 1 "
@@ -95,11 +98,11 @@ def seed_rows(runs: Path, name: str, family: str) -> list[dict]:
     return [json.loads(path.read_text())["results"][0] for path in paths]
 
 
-def paired_difference(rows: list[dict], reference: dict, metric: str) -> str:
-    """``rows``' mean per-episode ``metric`` less ``reference``'s, in points, ± its standard error over episodes
+def paired_difference(rows: list[dict], references: list[dict], metric: str) -> str:
+    """``rows``' mean per-episode ``metric`` less ``references``', in points, ± its standard error over episodes
     (the same episodes: the per-episode values are each run's means over its evaluation seeds)."""
     values = (np.mean([row["per_episode"][metric] for row in rows], axis=0)
-              - np.asarray(reference["per_episode"][metric]))
+              - np.mean([reference["per_episode"][metric] for reference in references], axis=0))
     return f"{100 * values.mean():+.1f} ± {100 * values.std(ddof=1) / np.sqrt(values.size):.1f}"
 
 
@@ -131,7 +134,7 @@ def seeded_section(runs: Path, results: Path, family: str) -> str:
         values = " | ".join(f"{summary[m]:.1f} ± {summary[m + '_std']:.1f}" for m in SEEDED_METRICS)
         differences = " | ".join(
             "-" if references[camera] is None or members == [references[camera]]
-            else paired_difference(members, references[camera], metric) for metric, camera in compared)
+            else paired_difference(members, [references[camera]], metric) for metric, camera in compared)
         lines.append(f"| {label} | {values} | {differences} |")
     note = (f"{row['num_episodes']} test episodes (set {row['episode_set']}) x evaluation seeds {row['seeds']}. "
             "The rule cameras' ± is over the evaluation seeds (they are deterministic: 0.0); a training seed's is "
@@ -140,6 +143,42 @@ def seeded_section(runs: Path, results: Path, family: str) -> str:
     if not rules:
         note += f" No rule cameras on these episodes yet: `{BASELINE_COMMAND.format(family=family)}` makes them."
     return f"## {family} test\n\n" + "\n".join(lines) + "\n\n" + note
+
+
+def motor_use_section(runs: Path, results: Path) -> str:
+    """Motor use with and without the turn penalty: ``SEEDED_RUN`` against ``UNPENALISED_RUN`` (3 training seeds
+    each) on the same houseexpo test episodes and evaluation seeds, the heuristic camera beside them for scale.
+    The per-episode values hold no motor use, so its spread is over the training seeds; SPL and success are
+    also paired per episode."""
+    title = "## The authors' reward and settings, 3 training seeds each (houseexpo test)"
+    penalised, unpenalised = final(runs, SEEDED_RUN, "houseexpo"), final(runs, UNPENALISED_RUN, "houseexpo")
+    if penalised is None or unpenalised is None:
+        return f"{title}\n\nnot run"
+    if (penalised["episode_set"], penalised["seeds"]) != (unpenalised["episode_set"], unpenalised["seeds"]):
+        return f"{title}\n\nnot compared: the two runs were evaluated on different episodes or seeds"
+    seeds = {name: seed_rows(runs, name, "houseexpo") for name in (SEEDED_RUN, UNPENALISED_RUN)}
+    metrics = ("motor_use", "spl", "success")
+    lines = ["| agent | " + " | ".join(column_label(m) for m in metrics) + " | motor use per training seed |",
+             "|---" * (len(metrics) + 2) + "|"]
+    for rule in matched_rules(results, "houseexpo", penalised):
+        if rule["agent"] == "occant+heuristic":
+            lines.append(f"| occant+heuristic (rule, for scale) | {cells(rule, metrics)} | - |")
+    for name, label in ((SEEDED_RUN, "with the turn penalty"), (UNPENALISED_RUN, "without the turn penalty")):
+        row = final(runs, name, "houseexpo")
+        per_seed = ", ".join(f"{seed['motor_use']:.1f}" for seed in seeds[name])
+        lines.append(f"| occant+expo, {label} ({len(seeds[name])} seeds) | {cells(row, metrics)} | {per_seed} |")
+    with_penalty = [seed["motor_use"] for seed in seeds[SEEDED_RUN]]
+    without_penalty = [seed["motor_use"] for seed in seeds[UNPENALISED_RUN]]
+    separated = "above" if min(without_penalty) > max(with_penalty) else "not all above"
+    note = (f"{penalised['num_episodes']} test episodes (set {penalised['episode_set']}) x evaluation seeds "
+            f"{penalised['seeds']}; ± is the std over the training seeds (the rule camera's: over the evaluation "
+            f"seeds). Motor use without the penalty is x{unpenalised['motor_use'] / penalised['motor_use']:.2f} "
+            f"of that with it (the paper's 12.41 % against 5.70 %: x{12.41 / 5.70:.2f}); every seed without it is "
+            f"{separated} every seed with it ({min(without_penalty):.1f} against {max(with_penalty):.1f}). Without "
+            "less with, per episode, mean ± its standard error over the episodes: SPL "
+            f"{paired_difference(seeds[UNPENALISED_RUN], seeds[SEEDED_RUN], 'spl')}, success "
+            f"{paired_difference(seeds[UNPENALISED_RUN], seeds[SEEDED_RUN], 'success')}.")
+    return f"{title}\n\n" + "\n".join(lines) + "\n\n" + note
 
 
 def seeded_figure(runs: Path, results: Path, path: Path) -> bool:
@@ -269,7 +308,8 @@ def main(argv=None) -> int:
     rows = [("EXPO + occant (turn penalty)", final(runs, "expo-occant", "houseexpo")),
             ("EXPO + occant, no turn penalty", final(runs, "expo-occant-no-turn-penalty", "houseexpo"))]
     write(results, "motor_use.md", "Camera-motor use with and without the turn penalty (paper: 5.70 % and 12.41 %)",
-          table(rows, ("motor_use", "spl")), command)
+          motor_use_section(runs, results) + "\n\n## The old camera reward, one training seed each\n\n"
+          + table(rows, ("motor_use", "spl")), command)
     write(results, "expo_3seeds.md", "EXPO + occant with the authors' reward and settings, 3 training seeds, "
           "beside the rule cameras on the same episodes",
           "\n\n".join(seeded_section(runs, results, family) for family in SEEDED_FAMILIES), command)
@@ -290,8 +330,11 @@ def main(argv=None) -> int:
     except ImportError:
         print("matplotlib is not installed: no learning-curve figure (pip install jaxcam[viz])", file=sys.stderr)
     else:
-        learning_curves_figure([runs / name for name in found], results / "expo_learning_curves.png", labels=found)
-        print(f"written {results / 'expo_learning_curves.png'}")
+        curved = [name for name in found if (runs / name / "metrics.jsonl").exists()]  # none before its first update
+        if curved:
+            learning_curves_figure([runs / name for name in curved], results / "expo_learning_curves.png",
+                                   labels=curved)
+            print(f"written {results / 'expo_learning_curves.png'}")
         if seeded_figure(runs, results, results / "expo_3seeds.png"):
             print(f"written {results / 'expo_3seeds.png'}")
     missing = sorted(set(run_names()) - set(found))

@@ -81,6 +81,43 @@ def test_expo_tables_set_the_seeded_run_beside_rule_cameras_on_its_own_episodes(
     assert (results / "expo_3seeds.png").stat().st_size > 0
 
 
+def _seeded_run(runs, name, motor_uses, spls, episode_set="abc"):
+    """A 3-seed run's final houseexpo files: each seed's motor use and per-episode SPL, and their summary."""
+    same = {"num_episodes": 2, "seeds": [0, 1], "episode_set": episode_set, "camera_return": 600.0,
+            "camera_return_std": 1.0}
+    for seed, (motor_use, spl) in enumerate(zip(motor_uses, spls, strict=True)):
+        (runs / name / f"seed-{seed}").mkdir(parents=True)
+        row = _summary("occant+expo", "houseexpo", 100 * np.mean(spl), **same,
+                       per_episode={"spl": spl, "success": [1.0, 1.0]})
+        row["motor_use"] = motor_use
+        (runs / name / f"seed-{seed}" / "final_houseexpo.json").write_text(json.dumps({"results": [row]}))
+    summary = _summary("occant+expo (3 training seeds)", "houseexpo", 70.0, **same, training_seeds=[0, 1, 2])
+    summary["motor_use"] = float(np.mean(motor_uses))
+    (runs / name / "config.json").write_text("{}")
+    (runs / name / "final_houseexpo.json").write_text(json.dumps({"results": [summary]}))
+
+
+def test_motor_use_compares_the_seeded_runs_with_and_without_the_turn_penalty_on_the_same_episodes(tmp_path):
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    _seeded_run(runs, expo_tables.SEEDED_RUN, [18.0, 19.0, 20.0], [[0.8, 0.6]] * 3)
+    _seeded_run(runs, expo_tables.UNPENALISED_RUN, [30.0, 21.0, 36.0], [[0.9, 0.6], [0.9, 0.6], [0.9, 0.9]])
+    results.mkdir()
+
+    assert expo_tables.main(["--runs", str(runs), "--results", str(results)]) == 0
+
+    text = (results / "motor_use.md").read_text()
+    assert "| occant+expo, without the turn penalty (3 seeds) | 29.0 ± 0.5" in text and "| 30.0, 21.0, 36.0 |" in text
+    assert "x1.53 of that with it" in text  # 29 / 19
+    assert "every seed without it is above every seed with it (21.0 against 20.0)" in text
+    # SPL per episode, the seeds' mean: 0.9 and 0.7 without against 0.8 and 0.6 with: +10 points each, s.e. 0.
+    assert "SPL +10.0 ± 0.0, success +0.0 ± 0.0" in text
+
+    _seeded_run(tmp_path / "other", expo_tables.SEEDED_RUN, [18.0, 19.0, 20.0], [[0.8, 0.6]] * 3)
+    _seeded_run(tmp_path / "other", expo_tables.UNPENALISED_RUN, [30.0] * 3, [[0.9, 0.6]] * 3, episode_set="xyz")
+    assert expo_tables.main(["--runs", str(tmp_path / "other"), "--results", str(results)]) == 0
+    assert "not compared: the two runs were evaluated on different episodes" in (results / "motor_use.md").read_text()
+
+
 def test_expo_tables_without_runs_exits_2(tmp_path, capsys):
     assert expo_tables.main(["--runs", str(tmp_path / "none"), "--results", str(tmp_path)]) == 2
     assert "no training run" in capsys.readouterr().err
