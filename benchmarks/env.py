@@ -62,36 +62,20 @@ def build(family: str, split: str, num_scenes: int | None, num_episodes: int, pl
     """({"PLANNER:STRIDE": the occant planner env}, params) on one bank (``parse_planner``)."""
     env, params = make(family=family, split=split, num_scenes=num_scenes, num_episodes=num_episodes,
                        mapper="anticipated", reward="camera")
-    return {text: PlannerCameraEnv(with_heuristic_stride(env, parse_planner(text).heuristic_stride), "occant",
-                                   parse_planner(text)) for text in planners}, params
-
-
-def with_heuristic_stride(env, stride: int):
-    """``env`` (a MultiON) whose heuristic module runs at ``stride`` (HeuristicConfig.distance_stride)."""
-    if stride == env.config.core.heuristic.distance_stride:
-        return env
-    heuristic = dataclasses.replace(env.config.core.heuristic, distance_stride=stride)
-    return type(env)(env.config.replace(core=env.config.core.replace(heuristic=heuristic)))
+    return {text: PlannerCameraEnv(env, "occant", parse_planner(text)) for text in planners}, params
 
 
 def parse_planner(text: str) -> AgentConfig:
-    """``"exact:1"`` -> AgentConfig(planner="exact", planning_stride=1); the stride defaults to AgentConfig's.
-    A third part ``hN`` sets the heuristic module's stride (``"incremental:2:h2"``: AgentConfig.heuristic_stride 2)."""
-    planner, _, rest = text.partition(":")
-    stride, _, heuristic = rest.partition(":")
-    if planner not in PLANNERS or stride not in ("", "1", "2") or heuristic not in ("", "h1", "h2", "h3"):
-        raise ValueError(f"a planner is PLANNER:STRIDE[:hN] with PLANNER in {PLANNERS}, STRIDE 1 or 2 and N (the "
-                         f"heuristic's stride) 1, 2 or 3, got {text!r}")
-    return AgentConfig(planner=planner, planning_stride=int(stride or AgentConfig.planning_stride),
-                       heuristic_stride=int(heuristic[1:] or AgentConfig.heuristic_stride))
+    """``"exact:1"`` -> AgentConfig(planner="exact", planning_stride=1); the stride defaults to AgentConfig's."""
+    planner, _, stride = text.partition(":")
+    if planner not in PLANNERS or stride not in ("", "1", "2"):
+        raise ValueError(f"a planner is PLANNER:STRIDE with PLANNER in {PLANNERS} and STRIDE 1 or 2, got {text!r}")
+    return AgentConfig(planner=planner, planning_stride=int(stride or AgentConfig.planning_stride))
 
 
 def agent_label(agent_config: AgentConfig) -> str:
-    """How the rows name a planner (``AgentConfig.planner``), its planning stride and, when not 1, the heuristic's."""
-    label = f"{agent_config.planner} planner, planning stride {agent_config.planning_stride}"
-    if agent_config.heuristic_stride != 1:
-        label += f", heuristic stride {agent_config.heuristic_stride}"
-    return label
+    """How the rows name a planner (``AgentConfig.planner``) and its planning stride."""
+    return f"{agent_config.planner} planner, planning stride {agent_config.planning_stride}"
 
 
 def bucketed(wrapped, params, num_buckets: int, num_envs: int):
@@ -197,10 +181,9 @@ def main(argv=None):
     parser.add_argument("--num-buckets", type=int, nargs="+", default=[1],
                         help="scene buckets to time, each in the same run (1: the padded bank; e.g. 1 3)")
     parser.add_argument("--steps", type=int, default=32)
-    parser.add_argument("--planners", nargs="+", default=["exact:1", "incremental:2"], metavar="PLANNER:STRIDE[:hN]",
+    parser.add_argument("--planners", nargs="+", default=["exact:1", "incremental:2"], metavar="PLANNER:STRIDE",
                         help="planners to time, as AgentConfig.planner:planning_stride (default exact:1, today's "
-                             "reference that recomputes every mask over the grid, and incremental:2); :hN runs the "
-                             "heuristic module at AgentConfig.heuristic_stride N (incremental:2:h2)")
+                             "reference that recomputes every mask over the grid, and incremental:2)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the NumPy baseline")
     parser.add_argument("--baseline-envs", type=int, default=16, help="envs for the NumPy baseline (default 16)")
     parser.add_argument("--baseline-steps", type=int, default=None,

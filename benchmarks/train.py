@@ -111,10 +111,8 @@ def bench(writer, config: TrainConfig, updates_per_chunk: int, repeats: int, sin
 
 
 def parse_planner(text: str) -> tuple[str, int]:
-    """``"exact:1"`` -> ("exact", 1): an AgentConfig.planner and planning_stride (no heuristic stride here)."""
+    """``"exact:1"`` -> ("exact", 1): an AgentConfig.planner and planning_stride."""
     agent_config = env_benchmark.parse_planner(text)
-    if agent_config.heuristic_stride != 1:
-        raise ValueError(f"the training benchmarks time the heuristic at map resolution; drop the :hN of {text!r}")
     return agent_config.planner, agent_config.planning_stride
 
 

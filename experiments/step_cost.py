@@ -2,12 +2,10 @@
 
 ``AgentConfig.planner = "incremental"`` derives the planner's masks only where the map changed and
 plans on the 2x coarser planning grid (``planning_stride = 2``); the reference is today's exact planner
-on the map's cells (``planner = "exact"``, ``planning_stride = 1``). A planner's ``:hN`` runs the heuristic
-module's geodesic on blocks of N x N cells (``AgentConfig.heuristic_stride``; it moves the heuristic camera).
-This scores them on the same test episodes (the first ``--num-episodes`` of the shipped set, one
-evaluation seed: the rule cameras and the planners are deterministic) and writes SPL, success, progress
-and the evaluation's wall time per agent and planner, with the difference to the reference and its
-paired standard error over episodes.
+on the map's cells (``planner = "exact"``, ``planning_stride = 1``). This scores both on the same test
+episodes (the first ``--num-episodes`` of the shipped set, one evaluation seed: the rule cameras and
+the planners are deterministic) and writes SPL, success, progress and the evaluation's wall time per
+agent and planner, with the difference to the reference and its paired standard error over episodes.
 
 Command (2 CPU cores, 3 buckets: 5-20 minutes an agent and planner at 200 houseexpo episodes; ``exact:2``
 shows that the incremental planner's plans are the exact planner's at the same stride)::
@@ -27,14 +25,22 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.env import parse_planner  # PLANNER:STRIDE[:hN], the benchmarks' planner names
 from jaxcam.agents import AgentPolicy
+from jaxcam.config import PLANNERS, AgentConfig
 from jaxcam.episodes import subset
 from jaxcam.evaluate import Evaluator, episode_set_for
 from jaxcam.scenario import ScenarioConfig
 
 METRICS = ("spl", "success", "progress")
 REFERENCE = "exact:1"
+
+
+def parse_planner(text: str) -> AgentConfig:
+    """``"incremental:2"`` -> AgentConfig(planner="incremental", planning_stride=2)."""
+    planner, _, stride = text.partition(":")
+    if planner not in PLANNERS or stride not in ("1", "2"):
+        raise ValueError(f"a planner is PLANNER:STRIDE with PLANNER in {PLANNERS} and STRIDE 1 or 2, got {text!r}")
+    return AgentConfig(planner=planner, planning_stride=int(stride))
 
 
 def score(agent_name: str, planner: str, family: str, num_episodes: int, num_goals: int, num_buckets: int,
@@ -86,9 +92,8 @@ def markdown(rows: list[dict], command: str, num_episodes: int, family: str) -> 
     rules = sorted({row.get("found_rule", "oracle") for row in rows})
     lines = [f"Command: `{command}`", "",
              f"{family} test, first {num_episodes} episodes, evaluation seed 0, FOUND called by the "
-             f"{' / '.join(rules)} rule; planner PLANNER:STRIDE[:hN] "
-             f"(AgentConfig.planner, planning_stride, heuristic_stride); change: against {REFERENCE} (today's exact "
-             "planner) on the "
+             f"{' / '.join(rules)} rule; planner PLANNER:STRIDE "
+             f"(AgentConfig.planner, planning_stride); change: against {REFERENCE} (today's exact planner) on the "
              "same episodes, +- its paired standard error; same: episodes whose SPL, success and progress are "
              "equal. Seconds: the evaluation's wall time with compilation (a loaded 2-core CPU: compare only "
              "within one run).", "",
@@ -113,8 +118,7 @@ def main(argv=None) -> int:
     parser.add_argument("--agents", nargs="+",
                         default=["occant+fixed", "occant+heuristic", "fbe+fixed", "fbe+heuristic"])
     parser.add_argument("--planners", nargs="+", default=[REFERENCE, "incremental:2"],
-                        help=f"PLANNER:STRIDE[:hN] values (hN: the heuristic module's stride N, "
-                             f"AgentConfig.heuristic_stride); {REFERENCE} (the reference) is scored first when listed")
+                        help=f"PLANNER:STRIDE values; {REFERENCE} (the reference) is scored first when listed")
     parser.add_argument("--family", default="houseexpo")
     parser.add_argument("--num-episodes", type=int, default=200)
     parser.add_argument("--num-goals", type=int, default=3)

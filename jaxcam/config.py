@@ -183,7 +183,8 @@ class HeuristicConfig:
     direction_bins: int = 36  # theta* relative to the camera, discretised (ref)
     fallback_shift_degrees: float = 30.0  # body direction shifted by the upcoming turn (ref)
     distance_stride: int = 1  # >1: its geodesic runs on cells this many times coarser, blocked where any
-    # fine cell is (conservative, approximate, ~stride^3 cheaper); 1 = exact at map resolution (ours)
+    # fine cell is (conservative, approximate; stride 2: the module 1.9x faster, the full step within noise, the
+    # heuristic camera past issue 27's 1-point bound, so no agent option sets it: performance.md); 1 = exact (ours)
     inflate_obstacles: bool = False  # plan the point distances with obstacles inflated by the agent radius
     # (True: the navigation planners' map) or on the occupied cells alone (ref: planner/test.py)
     target_free_cells: int = 3  # cells freed around each circle point, a (2n+1)^2 patch (ref: local_free_size
@@ -281,12 +282,6 @@ class AgentConfig:
     at stride 2 on a CPU. The default stays exact at stride 1, what every committed table planned with:
     incremental at stride 2 moved the heuristic camera's success by 2.5-4.5 points on 200 houseexpo episodes,
     past issue 27's 1-point bound (docs/design/performance.md) (ours; issue 27)."""
-    heuristic_stride: int = 1
-    """Map cells per cell of the heuristic module's geodesic (HeuristicConfig.distance_stride) in the env the
-    agent plays: 2 runs its bounded wavefront on blocks of 2 x 2 cells, blocked where any cell is. It changes
-    theta*, so the heuristic camera, EXPO's heuristic input and the camera reward: a camera trained at one
-    stride plays at it (the checkpoint keeps it). 1: exact at map resolution, what every committed table used
-    (ours; issue 27)."""
     swing_limit_degrees: float = 90.0
     """The `swing` camera sweeps within +- this of the body (paper)."""
     heuristic_tolerance_degrees: float = 15.0
@@ -310,8 +305,6 @@ class AgentConfig:
         # A planning cell is navigable when any of its cells is: past 2, walls as thin as an inflated
         # one (3 cells) could vanish from the planning grid.
         _require(self.planning_stride in (1, 2), f"planning_stride must be 1 or 2 cells, got {self.planning_stride}")
-        _require(self.heuristic_stride in (1, 2, 3),
-                 f"heuristic_stride must be 1, 2 or 3 cells, got {self.heuristic_stride}")
         _require(self.planner in PLANNERS, f"planner must be one of {PLANNERS}, got {self.planner!r}")
         _require(0 < self.swing_limit_degrees <= 180, "swing_limit_degrees must be in (0, 180]")
         _require(0 <= self.heuristic_tolerance_degrees < 180, "heuristic_tolerance_degrees must be in [0, 180)")

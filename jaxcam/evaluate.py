@@ -383,10 +383,6 @@ class EvaluateConfig:
     planner: str = AgentConfig.planner
     """The fbe / occant planner's masks: exact (the reference: recomputed over the grid every step) or incremental
     (derived where the map changed; the same paths at the same stride, faster)."""
-    heuristic_stride: int | None = None
-    """Map cells per cell of the heuristic module's geodesic (AgentConfig.heuristic_stride): 2 is faster and
-    moves theta*, so the heuristic camera and EXPO's input; default: 1 for rule agents, the checkpoint's for a
-    learned one."""
     num_buckets: int = 1
     """Sweep the scenes in this many buckets of similar size, each on a grid its size: the same episodes and
     results with less padding; 1: one padded bank."""
@@ -406,8 +402,6 @@ class EvaluateConfig:
         require_seeds(self.seeds, "--seeds")
         _require(self.planning_stride in (1, 2), f"--planning-stride must be 1 or 2, got {self.planning_stride}")
         _require(self.planner in PLANNERS, f"--planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
-        _require(self.heuristic_stride in (None, 1, 2, 3),
-                 f"--heuristic-stride must be 1, 2 or 3, got {self.heuristic_stride}")
         return self
 
 
@@ -462,8 +456,7 @@ def agent_policies(config: EvaluateConfig) -> list[AgentPolicy]:
     """Each agent of ``--agents`` ready to act: a rule agent with the planner's options, a learned one with the
     checkpoint's policy (checked to be the agent and the goal count it trained). ValueError naming the fix."""
     agents = [Agent.parse(text) for text in config.agents]
-    planner = AgentConfig(planning_stride=config.planning_stride, planner=config.planner,
-                          heuristic_stride=config.heuristic_stride or AgentConfig.heuristic_stride)
+    planner = AgentConfig(planning_stride=config.planning_stride, planner=config.planner)
     learned = [agent for agent in agents if agent.learned]
     trained = None
     if learned:
@@ -472,10 +465,9 @@ def agent_policies(config: EvaluateConfig) -> list[AgentPolicy]:
                              "jaxcam.train)")
         trained = load_agent(config.checkpoint, greedy=config.greedy)
         check_trained_for(config.checkpoint, trained.agent, trained.num_goals, learned, config.scenario.num_goals)
-        # The planner it trained with, at the stride asked for; the heuristic's stride it trained with unless asked.
+        # The planner it trained with, at the stride asked for.
         trained = dataclasses.replace(trained, planner=dataclasses.replace(
-            trained.planner, planning_stride=config.planning_stride, planner=config.planner,
-            heuristic_stride=config.heuristic_stride or trained.planner.heuristic_stride))
+            trained.planner, planning_stride=config.planning_stride, planner=config.planner))
     return [dataclasses.replace(trained, agent=agent) if agent.learned else AgentPolicy(agent, planner=planner)
             for agent in agents]
 

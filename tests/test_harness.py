@@ -47,24 +47,6 @@ def test_chunk_setting_traces_the_step_in_the_named_chunks_and_labels_the_row():
     assert error.value.code == 2
 
 
-def test_a_planner_name_sets_the_heuristic_stride_of_the_env_the_benchmark_builds():
-    from benchmarks.env import agent_label, build, parse_planner
-    from benchmarks.train import parse_planner as training_planner
-
-    fast = parse_planner("incremental:2:h2")
-    assert (fast.planner, fast.planning_stride, fast.heuristic_stride) == ("incremental", 2, 2)
-    assert parse_planner("exact:1").heuristic_stride == 1 and parse_planner("exact").planning_stride == 1
-    assert agent_label(fast) == "incremental planner, planning stride 2, heuristic stride 2"
-    assert agent_label(parse_planner("exact:1")) == "exact planner, planning stride 1"
-    for wrong in ("exact:1:2", "exact:1:h4", "exact:3"):
-        with pytest.raises(ValueError, match="PLANNER:STRIDE"):
-            parse_planner(wrong)
-    with pytest.raises(ValueError, match="drop the :hN"):
-        training_planner("exact:1:h2")
-    agents, _ = build("procgen", "train", 2, 1, ("exact:1", "exact:1:h2"))
-    assert [agent.env.config.core.heuristic.distance_stride for agent in agents.values()] == [1, 2]
-
-
 def test_heuristic_kernel_benchmark_checks_its_variants_agree_and_writes_rows(tmp_path, monkeypatch):
     from benchmarks import harness, heuristic_kernel
 

@@ -519,10 +519,6 @@ def test_saved_configs_of_either_layout_read_alike(tmp_path):
     assert (fields["training_step_budget"], fields["found_rule"]) == (500, "oracle")
     assert fields["clip_decay"] is False and fields["bootstrap_truncated"] is True
     assert (fields["planner"], fields["planning_stride"]) == ("exact", 1)  # the planner of then
-    # The authors'-reward run, saved before the heuristic's stride was an option, played it at map resolution.
-    seeded = json.loads((committed_file.parents[1] / "expo-occant-3seeds/config.json").read_text())
-    assert "heuristic_stride" not in seeded["train"]["agents"]
-    assert config_module.saved_train_fields(seeded)["heuristic_stride"] == 1
     assert "no_map_input" not in fields
     # The layout written now, and the old layout of the same config, read as the config's own fields.
     # (the old layout stored no AgentConfig: its runs planned with the exact planner at stride 1)

@@ -100,30 +100,3 @@ def test_a_missing_episode_set_names_the_command_that_makes_sets(tmp_path):
     assert "`python -m experiments.make_episode_sets`" in str(error.value)
     maker = Path(jaxcam.__file__).parents[1] / "experiments" / "make_episode_sets.py"
     assert "def main(" in maker.read_text() and 'if __name__ == "__main__":' in maker.read_text()
-
-
-def test_the_heuristic_stride_reaches_the_env_and_a_learned_camera_plays_at_its_own(untrained_run):
-    """--heuristic-stride (AgentConfig.heuristic_stride) sets the env's HeuristicConfig.distance_stride; a learned
-    camera plays at the stride it trained with unless the option says otherwise; a stride the heuristic cannot
-    use is refused before anything is built."""
-    from jaxcam.agents import create
-    from jaxcam.config import AgentConfig
-
-    def strides(arguments):
-        config = evaluate.parse_arguments(arguments).validate()
-        return [policy.planner.heuristic_stride for policy in evaluate.agent_policies(config)]
-
-    two_episodes = episodes.subset(_houseexpo_test_set(), 2)
-    env, _ = create("occant+heuristic", episode_set=two_episodes, planner=AgentConfig(heuristic_stride=2))
-    assert env.config.core.heuristic.distance_stride == 2
-    env, _ = create("occant+heuristic", episode_set=two_episodes)
-    assert env.config.core.heuristic.distance_stride == 1
-    assert strides(["--agents", "occant+heuristic"]) == [1]
-    assert strides(["--agents", "occant+heuristic", "--heuristic-stride", "2"]) == [2]
-    run = untrained_run("occant+expo", heuristic_stride=2)
-    assert strides(["--agents", "occant+expo", "occant+fixed", "--checkpoint", str(run)]) == [2, 1]
-    assert strides(["--agents", "occant+expo", "--checkpoint", str(run), "--heuristic-stride", "1"]) == [1]
-    with pytest.raises(ValueError, match="--heuristic-stride must be 1, 2 or 3, got 4"):
-        evaluate.parse_arguments(["--agents", "occant+heuristic", "--heuristic-stride", "4"]).validate()
-    with pytest.raises(ValueError, match="heuristic_stride must be 1, 2 or 3 cells, got 0"):
-        AgentConfig(heuristic_stride=0).validate()

@@ -122,9 +122,6 @@ def create(agent, scenario: ScenarioConfig | None = None, *, episode_set=None, n
     if step_budget is not None:
         world = dataclasses.replace(config.core.world, step_budget=step_budget)
         config = config.replace(core=config.core.replace(world=world))
-    if planner.heuristic_stride != config.core.heuristic.distance_stride:
-        heuristic = dataclasses.replace(config.core.heuristic, distance_stride=planner.heuristic_stride)
-        config = config.replace(core=config.core.replace(heuristic=heuristic))
     env, params = make(family=scenario.family, split=scenario.split, num_scenes=num_scenes, episode_set=episode_set,
                        num_episodes=num_episodes, seed=seed, config=config, progress=progress,
                        embodiment=scenario.embodiment, scenes=scenes, **scenario.noise, **overrides)

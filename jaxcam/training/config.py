@@ -283,11 +283,11 @@ def saved_train_fields(saved: dict) -> dict:
 
 # What a run trained with before these fields existed (it never had the choice): 500-step training
 # episodes, the oracle's FOUND, a constant clip range, GAE bootstrapped on truncation, the grid body without
-# noise, the exact planner (AgentConfig.planner), the heuristic at map resolution (AgentConfig.heuristic_stride)
-# and, for the flat layout that stored no AgentConfig, its planning stride of then (1).
+# noise, the exact planner (AgentConfig.planner) and, for the flat layout that stored no AgentConfig, its planning
+# stride of then (1).
 LEGACY_VALUES = {"training_step_budget": 500, "found_rule": "oracle", "clip_decay": False,
                  "bootstrap_truncated": True, "embodiment": "grid", "forward_noise": 0.0, "turn_noise_degrees": 0.0,
-                 "depth_noise": 0.0, "pose_noise": 0.0, "planner": "exact", "planning_stride": 1, "heuristic_stride": 1}
+                 "depth_noise": 0.0, "pose_noise": 0.0, "planner": "exact", "planning_stride": 1}
 
 
 # Fields whose option is not their name (jaxcam.agents.networks.ExpoConfig's input switches).
