@@ -134,11 +134,14 @@ run_stage() {
       # train bank (target >= 1 M env-steps/s at 4,096 envs; the GPU's own bytes per env-step beside the traffic
       # read from its HLO), camera training (target >= 200 k frames/s), and the parts of one step.
       # STEPCOST_BATCHES / STEPCOST_TRAIN_BATCHES / STEPCOST_BUCKETS / STEPCOST_PARTS=0 (no parts, no compile) trim it to one device call.
-      stage "${BENCH_LIMIT:-400}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
-        --no-baseline --batches ${STEPCOST_BATCHES:-1024 4096 16384} --steps 32 --num-buckets ${STEPCOST_BUCKETS:-3 1} \
-        --planners incremental:2 exact:1
-      stage "${BENCH_LIMIT:-400}" python -m benchmarks.train --batches ${STEPCOST_TRAIN_BATCHES:-1024 4096} \
-        --num-train-episodes 64 --num-buckets ${STEPCOST_BUCKETS:-3 1} --planners exact:1 incremental:2
+      # STEPCOST_ENV=0 / STEPCOST_TRAIN=0 leave out the step's or training's rows: at 4,096 envs each took more than
+      # 225 s before its first row (2026-12-24), so each needs a call of its own with BENCH_LIMIT=400.
+      [ "${STEPCOST_ENV:-1}" = 1 ] && stage "${BENCH_LIMIT:-400}" python -m benchmarks.env --family houseexpo --split train \
+        --num-scenes 0 --no-baseline --batches ${STEPCOST_BATCHES:-1024 4096 16384} --steps 32 \
+        --num-buckets ${STEPCOST_BUCKETS:-3 1} --planners incremental:2 exact:1
+      [ "${STEPCOST_TRAIN:-1}" = 1 ] && stage "${BENCH_LIMIT:-400}" python -m benchmarks.train \
+        --batches ${STEPCOST_TRAIN_BATCHES:-1024 4096} --num-train-episodes 64 --num-buckets ${STEPCOST_BUCKETS:-3 1} \
+        --planners exact:1 incremental:2
       [ "${STEPCOST_PARTS:-1}" = 1 ] || return 0
       stage "${BENCH_LIMIT:-300}" python -m benchmarks.step_parts --num-envs 4096 --num-buckets 3 \
         --planners exact:1 incremental:2
