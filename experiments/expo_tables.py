@@ -18,7 +18,7 @@ Reads each run's final evaluation (``runs/NAME/final_<family>.json``, 3-ON, 5 se
 - ``table2_ablations.md``: EXPO + occant and its six ablations on houseexpo test;
 - ``motor_use.md``: camera-motor use with and without the turn penalty (paper 5.70 % / 12.41 %): the authors'
   reward's 3-seed runs (``expo-occant-3seeds``, ``expo-occant-no-turn-penalty-3seeds``) on the same episodes,
-  then the old reward's one-seed runs;
+  then the old reward's one-seed runs; ``motor_use.png`` draws the 3-seed runs;
 - ``all_runs.md``: every run found, with its options, beside the rule-based cameras (the
   investigation runs, such as the stay prior, appear only here);
 - ``expo_3seeds.md``: EXPO + occant with the authors' reward and settings (``expo-occant-3seeds``), each
@@ -56,6 +56,7 @@ SMALL_FILES = ("config.json", "metrics.jsonl", "checkpoint.json", "final_houseex
                "final_transfer.md", "final_transfer.json", "final_large.md", "final_large.json", "learning_curves.png")
 SEEDED_RUN = "expo-occant-3seeds"  # the authors' reward and PPO settings, 3 training seeds in one process
 UNPENALISED_RUN = "expo-occant-no-turn-penalty-3seeds"  # the same without the turn penalty
+PAPER_MOTOR_USE = (5.70, 12.41)  # % of steps, with and without the turn penalty (paper Sec. 4.3)
 SEEDED_FAMILIES = ("houseexpo", "transfer", "large")
 SEEDED_METRICS = (*METRICS, "camera_return")
 BASELINE_COMMAND = ("python -m experiments.planner_table --family {family} --num-episodes 500 --seeds 0 1 "
@@ -173,7 +174,8 @@ def motor_use_section(runs: Path, results: Path) -> str:
     note = (f"{penalised['num_episodes']} test episodes (set {penalised['episode_set']}) x evaluation seeds "
             f"{penalised['seeds']}; ± is the std over the training seeds (the rule camera's: over the evaluation "
             f"seeds). Motor use without the penalty is x{unpenalised['motor_use'] / penalised['motor_use']:.2f} "
-            f"of that with it (the paper's 12.41 % against 5.70 %: x{12.41 / 5.70:.2f}); every seed without it is "
+            f"of that with it (the paper's {PAPER_MOTOR_USE[1]:.2f} % against {PAPER_MOTOR_USE[0]:.2f} %: "
+            f"x{PAPER_MOTOR_USE[1] / PAPER_MOTOR_USE[0]:.2f}); every seed without it is "
             f"{separated} every seed with it ({min(without_penalty):.1f} against {max(with_penalty):.1f}). Without "
             "less with, per episode, mean ± its standard error over the episodes: SPL "
             f"{paired_difference(seeds[UNPENALISED_RUN], seeds[SEEDED_RUN], 'spl')}, success "
@@ -211,6 +213,48 @@ def seeded_figure(runs: Path, results: Path, path: Path) -> bool:
         axes[0][column].set_title(f"{family} test ({row['num_episodes']} episodes x {len(row['seeds'])} seeds)")
     axes[0][0].legend(fontsize=8)
     figure.suptitle("EXPO + occant, the authors' reward, 3 training seeds, beside the rule cameras")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return True
+
+
+def motor_use_figure(runs: Path, results: Path, path: Path) -> bool:
+    """Motor use and SPL of ``SEEDED_RUN`` and ``UNPENALISED_RUN`` on houseexpo (each training seed a dot), the
+    heuristic camera beside them, the paper's motor use dashed; False when either run is missing or the two
+    were evaluated on other episodes or seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = {name: final(runs, name, "houseexpo") for name in (SEEDED_RUN, UNPENALISED_RUN)}
+    if None in rows.values() or len({(row["episode_set"], tuple(row["seeds"])) for row in rows.values()}) > 1:
+        return False  # missing, or evaluated on other episodes: nothing to set side by side
+    rules = [rule for rule in matched_rules(results, "houseexpo", rows[SEEDED_RUN])
+             if rule["agent"] == "occant+heuristic"]  # for scale, on the same episodes
+    labels = ["heuristic"] * len(rules) + ["EXPO, turn penalty", "EXPO, no turn penalty"]
+    figure, axes = plt.subplots(1, 2, figsize=(9.0, 3.6))
+    for axis, metric, name in ((axes[0], "motor_use", "camera-motor use (% of steps)"), (axes[1], "spl", "SPL (%)")):
+        values = [rule[metric] for rule in rules] + [rows[run][metric] for run in (SEEDED_RUN, UNPENALISED_RUN)]
+        axis.bar(labels, values, color=["0.45"] * len(rules) + ["tab:blue", "tab:orange"])
+        for position, run in enumerate((SEEDED_RUN, UNPENALISED_RUN), start=len(rules)):
+            seeds = [seed[metric] for seed in seed_rows(runs, run, "houseexpo")]
+            axis.plot([position] * len(seeds), seeds, "o", color="black", markersize=4,
+                      label="training seeds" if position == len(rules) else None)
+        if metric == "motor_use":  # the paper's runs (MP3D), on the bars of the runs they correspond to
+            for position, paper in ((len(rules), PAPER_MOTOR_USE[0]), (len(rules) + 1, PAPER_MOTOR_USE[1])):
+                axis.hlines(paper, position - 0.4, position + 0.4, colors="black", linestyles="dashed",
+                            label="paper" if position == len(rules) else None)
+        else:
+            axis.set_ylim(bottom=0.9 * min(values))
+        axis.set_ylabel(name)
+        axis.grid(axis="y", alpha=0.3)
+        axis.tick_params(axis="x", labelsize=8)
+    axes[0].legend(fontsize=8)
+    row = rows[SEEDED_RUN]
+    figure.suptitle(f"EXPO + occant with and without the turn penalty, 3 training seeds each\n(houseexpo test, "
+                    f"{row['num_episodes']} episodes x {len(row['seeds'])} evaluation seeds)", fontsize=10)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
@@ -337,6 +381,8 @@ def main(argv=None) -> int:
             print(f"written {results / 'expo_learning_curves.png'}")
         if seeded_figure(runs, results, results / "expo_3seeds.png"):
             print(f"written {results / 'expo_3seeds.png'}")
+        if motor_use_figure(runs, results, results / "motor_use.png"):
+            print(f"written {results / 'motor_use.png'}")
     missing = sorted(set(run_names()) - set(found))
     if missing:
         print(f"not run yet: {', '.join(missing)}", file=sys.stderr)

@@ -111,11 +111,14 @@ def test_motor_use_compares_the_seeded_runs_with_and_without_the_turn_penalty_on
     assert "every seed without it is above every seed with it (21.0 against 20.0)" in text
     # SPL per episode, the seeds' mean: 0.9 and 0.7 without against 0.8 and 0.6 with: +10 points each, s.e. 0.
     assert "SPL +10.0 ± 0.0, success +0.0 ± 0.0" in text
+    assert (results / "motor_use.png").stat().st_size > 0
 
     _seeded_run(tmp_path / "other", expo_tables.SEEDED_RUN, [18.0, 19.0, 20.0], [[0.8, 0.6]] * 3)
     _seeded_run(tmp_path / "other", expo_tables.UNPENALISED_RUN, [30.0] * 3, [[0.9, 0.6]] * 3, episode_set="xyz")
+    (results / "motor_use.png").unlink()
     assert expo_tables.main(["--runs", str(tmp_path / "other"), "--results", str(results)]) == 0
     assert "not compared: the two runs were evaluated on different episodes" in (results / "motor_use.md").read_text()
+    assert not (results / "motor_use.png").exists()  # nor drawn side by side
 
 
 def test_expo_tables_without_runs_exits_2(tmp_path, capsys):
