@@ -47,6 +47,40 @@ def test_chunk_setting_traces_the_step_in_the_named_chunks_and_labels_the_row():
     assert error.value.code == 2
 
 
+def test_a_free_octile_line_is_the_geodesic_distance_of_its_end():
+    """benchmarks.settled's bound, against the bounded wavefront on random blocks: where one octile line to a cell
+    is free (no corner cut), the cell's geodesic distance is the line's octile length; walls and a cut corner
+    block the line."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from benchmarks.settled import octile_line_free
+    from jaxcam import geodesic
+
+    radius, centre = 10, np.array([10, 10])
+    rows, cols = np.meshgrid(np.arange(21), np.arange(21), indexing="ij")
+    ends = jnp.asarray(np.stack([rows.ravel(), cols.ravel()], -1), jnp.int32)
+    length = np.abs(np.asarray(ends) - centre)
+    octile = length.max(1) - length.min(1) + np.sqrt(2) * length.min(1)
+    checked = 0
+    for seed in range(6):
+        free = np.random.default_rng(seed).random((21, 21)) > 0.15
+        free[10, 10] = True
+        line = np.asarray(octile_line_free(jnp.asarray(free), jnp.asarray(centre, jnp.int32), ends, radius))
+        window, _ = geodesic.bounded_distance_field(jnp.asarray(free), jnp.asarray(centre, jnp.int32), radius, 1.0)
+        distance = np.asarray(window).ravel()
+        within = line & (octile <= radius)  # the bounded wavefront's distances end at R
+        np.testing.assert_allclose(distance[within], octile[within], rtol=1e-5)
+        checked += within.sum()
+    assert checked > 300  # the lines do cross these blocks
+    wall = np.ones((21, 21), bool)
+    wall[:, 14] = False
+    wall[9, 10] = False  # beside the diagonal step from (10, 10) to (9, 11): that step would cut its corner
+    line = octile_line_free(jnp.asarray(wall), jnp.asarray(centre, jnp.int32),
+                            jnp.asarray([[10, 20], [20, 0], [9, 11], [10, 13]], jnp.int32), radius)
+    assert np.asarray(line).tolist() == [False, True, False, True]
+
+
 def test_heuristic_kernel_benchmark_checks_its_variants_agree_and_writes_rows(tmp_path, monkeypatch):
     from benchmarks import harness, heuristic_kernel
 
