@@ -38,12 +38,6 @@ COLUMNS = ["benchmark", "planner", "num_envs", "bucket", "bucket_envs", "grid", 
            "heuristic_share", "line_share", "line_misses"]
 
 
-def unexplored_point(global_map, pose, extent, core):
-    """Whether a point of the heuristic module's circle lies on an unexplored cell of the scene."""
-    _, cells = heuristic.circle_points(pose, core)
-    return jnp.any(heuristic.unexplored_points(global_map, cells, extent))
-
-
 def octile_line_free(free, start, ends, steps: int):
     """bool[K]: whether one octile path from ``start`` (int32[2]) to each of ``ends`` (int32[K, 2]) crosses free
     cells of ``free`` only: its diagonal steps first, then its straight ones, each diagonal step with both cells
@@ -71,15 +65,15 @@ def octile_line_free(free, start, ends, steps: int):
 
 
 def line_counts(global_map, pose, extent, core):
-    """(whether an unexplored circle point has a blocked octile line, how many unexplored points with a free
-    line the module's own wavefront does not call explorable) for one env."""
-    point_angles, cells = heuristic.circle_points(pose, core)
+    """(whether a circle point is unexplored, whether an unexplored one has a blocked octile line, how many
+    unexplored points with a free line the module's own wavefront does not call explorable) for one env."""
+    _, cells = heuristic.circle_points(pose, core)
     unexplored = heuristic.unexplored_points(global_map, cells, extent)
     agent_cell = jnp.floor(jnp.asarray(pose.position, jnp.float32)[::-1] / core.world.cell_size).astype(jnp.int32)
     free, local_agent, local_points = heuristic._navigable_block(global_map, agent_cell, cells, core, extent)
     line_free = octile_line_free(free, local_agent, local_points, heuristic.radius_cells(core))
     explorable = heuristic.heuristic_direction(global_map, pose, 0, core, extent).explorable
-    return jnp.any(unexplored & ~line_free), jnp.sum(unexplored & line_free & ~explorable)
+    return jnp.any(unexplored), jnp.any(unexplored & ~line_free), jnp.sum(unexplored & line_free & ~explorable)
 
 
 def run_shares(env, wrapped, camera, bucket_params, carry, steps: int):
@@ -96,10 +90,8 @@ def run_shares(env, wrapped, camera, bucket_params, carry, steps: int):
             count = runs.shape[0]
             chunk = geodesic.active_chunk_size(count)
             extent = jax.vmap(wrapped.env.scene_extent, in_axes=(0, None))(state.env, params)
-            unexplored = jax.vmap(unexplored_point, in_axes=(0, 0, 0, None))(state.env.global_map, state.env.pose,
-                                                                             extent, core)
-            blocked, misses = jax.vmap(line_counts, in_axes=(0, 0, 0, None))(state.env.global_map, state.env.pose,
-                                                                             extent, core)
+            unexplored, blocked, misses = jax.vmap(line_counts, in_axes=(0, 0, 0, None))(
+                state.env.global_map, state.env.pose, extent, core)
             chunks = geodesic.sweep_layout().active_chunks  # 0: nothing left out, every chunk runs
             chunk_share = jnp.ceil(runs.sum() / chunk) / chunks if chunks else jnp.float32(1.0)
             shares.append(jnp.stack([runs.mean(), chunk_share, unexplored.mean(), blocked.mean(),

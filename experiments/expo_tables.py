@@ -146,6 +146,20 @@ def seeded_section(runs: Path, results: Path, family: str) -> str:
     return f"## {family} test\n\n" + "\n".join(lines) + "\n\n" + note
 
 
+def turn_penalty_problem(penalised: dict | None, unpenalised: dict | None) -> str | None:
+    """Why the houseexpo rows of ``SEEDED_RUN`` and ``UNPENALISED_RUN`` cannot be set side by side (None: they can)."""
+    if penalised is None or unpenalised is None:
+        return "not run"
+    if (penalised["episode_set"], penalised["seeds"]) != (unpenalised["episode_set"], unpenalised["seeds"]):
+        return "not compared: the two runs were evaluated on different episodes or seeds"
+    return None
+
+
+def heuristic_rule(results: Path, row: dict) -> list[dict]:
+    """The heuristic camera's row on ``row``'s houseexpo episodes and seeds, for scale (empty when not made)."""
+    return [rule for rule in matched_rules(results, "houseexpo", row) if rule["agent"] == "occant+heuristic"]
+
+
 def motor_use_section(runs: Path, results: Path) -> str:
     """Motor use with and without the turn penalty: ``SEEDED_RUN`` against ``UNPENALISED_RUN`` (3 training seeds
     each) on the same houseexpo test episodes and evaluation seeds, the heuristic camera beside them for scale.
@@ -153,17 +167,15 @@ def motor_use_section(runs: Path, results: Path) -> str:
     also paired per episode."""
     title = "## The authors' reward and settings, 3 training seeds each (houseexpo test)"
     penalised, unpenalised = final(runs, SEEDED_RUN, "houseexpo"), final(runs, UNPENALISED_RUN, "houseexpo")
-    if penalised is None or unpenalised is None:
-        return f"{title}\n\nnot run"
-    if (penalised["episode_set"], penalised["seeds"]) != (unpenalised["episode_set"], unpenalised["seeds"]):
-        return f"{title}\n\nnot compared: the two runs were evaluated on different episodes or seeds"
+    problem = turn_penalty_problem(penalised, unpenalised)
+    if problem:
+        return f"{title}\n\n{problem}"
     seeds = {name: seed_rows(runs, name, "houseexpo") for name in (SEEDED_RUN, UNPENALISED_RUN)}
     metrics = ("motor_use", "spl", "success")
     lines = ["| agent | " + " | ".join(column_label(m) for m in metrics) + " | motor use per training seed |",
              "|---" * (len(metrics) + 2) + "|"]
-    for rule in matched_rules(results, "houseexpo", penalised):
-        if rule["agent"] == "occant+heuristic":
-            lines.append(f"| occant+heuristic (rule, for scale) | {cells(rule, metrics)} | - |")
+    for rule in heuristic_rule(results, penalised):
+        lines.append(f"| occant+heuristic (rule, for scale) | {cells(rule, metrics)} | - |")
     for name, label in ((SEEDED_RUN, "with the turn penalty"), (UNPENALISED_RUN, "without the turn penalty")):
         row = final(runs, name, "houseexpo")
         per_seed = ", ".join(f"{seed['motor_use']:.1f}" for seed in seeds[name])
@@ -229,10 +241,9 @@ def motor_use_figure(runs: Path, results: Path, path: Path) -> bool:
     import matplotlib.pyplot as plt
 
     rows = {name: final(runs, name, "houseexpo") for name in (SEEDED_RUN, UNPENALISED_RUN)}
-    if None in rows.values() or len({(row["episode_set"], tuple(row["seeds"])) for row in rows.values()}) > 1:
-        return False  # missing, or evaluated on other episodes: nothing to set side by side
-    rules = [rule for rule in matched_rules(results, "houseexpo", rows[SEEDED_RUN])
-             if rule["agent"] == "occant+heuristic"]  # for scale, on the same episodes
+    if turn_penalty_problem(rows[SEEDED_RUN], rows[UNPENALISED_RUN]):
+        return False
+    rules = heuristic_rule(results, rows[SEEDED_RUN])
     labels = ["heuristic"] * len(rules) + ["EXPO, turn penalty", "EXPO, no turn penalty"]
     figure, axes = plt.subplots(1, 2, figsize=(9.0, 3.6))
     for axis, metric, name in ((axes[0], "motor_use", "camera-motor use (% of steps)"), (axes[1], "spl", "SPL (%)")):

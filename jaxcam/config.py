@@ -183,7 +183,7 @@ class HeuristicConfig:
     direction_bins: int = 36  # theta* relative to the camera, discretised (ref)
     fallback_shift_degrees: float = 30.0  # body direction shifted by the upcoming turn (ref)
     distance_stride: int = 1  # >1: its geodesic runs on cells this many times coarser, blocked where any
-    # fine cell is (conservative, approximate; stride 2: the module 1.9x faster, the full step within noise, the
+    # fine cell is (conservative, approximate; stride 2: the module 1.9x faster, the full CPU step 1.17x, the
     # heuristic camera past issue 27's 1-point bound, so no agent option sets it: performance.md); 1 = exact (ours)
     inflate_obstacles: bool = False  # plan the point distances with obstacles inflated by the agent radius
     # (True: the navigation planners' map) or on the occupied cells alone (ref: planner/test.py)
