@@ -30,6 +30,11 @@ counts, and ``traffic_bound_steps_per_second`` is the ceiling that makes.
 beside the incremental one on the 2x coarser planning grid (``AgentConfig.planner``,
 ``planning_stride``).
 
+``--devices 1 2`` times the step on one device and with the envs spread over two, each device stepping its
+own share alone (``jaxcam.distributed.PerDeviceEnv``, as training and evaluation do with a mesh). On a CPU
+each core becomes a device only with ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` set before the
+run (the row's variant names the devices).
+
 ``--active-chunks 0 1`` times the step once per ``geodesic.SweepLayout.active_chunks`` in the same run, the
 backend's other settings kept: the chunks the skips of the settled builds' sweep and of the heuristic's
 wavefront run in (0 leaves nothing out). The default times the backend's own layout once.
@@ -46,7 +51,7 @@ import numpy as np
 
 from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
 from benchmarks.traffic import compiled_traffic
-from jaxcam import buckets, geodesic
+from jaxcam import buckets, distributed, geodesic
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.config import PLANNERS, AgentConfig
 from jaxcam.evaluate import rule_camera
@@ -78,11 +83,18 @@ def agent_label(agent_config: AgentConfig) -> str:
     return f"{agent_config.planner} planner, planning stride {agent_config.planning_stride}"
 
 
-def bucketed(wrapped, params, num_buckets: int, num_envs: int):
-    """(BucketedEnv, tuple of bucket params): one bucket holding the padded bank when num_buckets is 1."""
+def bucketed(wrapped, params, num_buckets: int, num_envs: int, devices: int = 1):
+    """(BucketedEnv, tuple of bucket params): one bucket holding the padded bank when num_buckets is 1. With
+    ``devices`` > 1 the env steps each device's share alone (``distributed.PerDeviceEnv``) and the params are
+    on every device."""
     if num_buckets == 1:
-        return buckets.BucketedEnv(wrapped, (num_envs,)), (params,)
-    return buckets.make_bucketed(wrapped, params, num_buckets, num_envs)
+        env, bucket_params = buckets.BucketedEnv(wrapped, (num_envs,)), (params,)
+    else:
+        env, bucket_params = buckets.make_bucketed(wrapped, params, num_buckets, num_envs, devices)
+    if devices == 1:
+        return env, bucket_params
+    mesh = distributed.make_mesh(devices)
+    return distributed.PerDeviceEnv(env, mesh), distributed.replicate(bucket_params, mesh)
 
 
 def step_function(env, camera):
@@ -127,9 +139,9 @@ def chunk_setting(active_chunks: int | None):
 
 
 def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num_buckets: int = 1, numpy_rate=None,
-              bandwidth: float = H100_BANDWIDTH, variant_suffix: str = ""):
+              bandwidth: float = H100_BANDWIDTH, variant_suffix: str = "", devices: int = 1):
     camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
-    env, bucket_params = bucketed(wrapped, params, num_buckets, num_envs)
+    env, bucket_params = bucketed(wrapped, params, num_buckets, num_envs, devices)
     carry = initial_carry(env, camera, bucket_params, num_envs)
     step = step_function(env, camera)
     rollout = jax.jit(rollout_function(step, steps))
@@ -137,13 +149,16 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     rate = num_envs * steps / seconds
     memory = device_memory_bytes()
     step_bytes = bytes_accessed(jax.jit(step), (bucket_params, carry, jax.random.PRNGKey(1)))
-    bytes_per_env = None if step_bytes is None else step_bytes / num_envs
+    # Both counts are of one device's program (its share of the envs).
+    envs_per_device = num_envs // devices
+    bytes_per_env = None if step_bytes is None else step_bytes / envs_per_device
     # The step as the rollout's scan runs it (its state updated in place): benchmarks.traffic.
     traffic = compiled_traffic(jax.jit(step, donate_argnums=(1,)), (bucket_params, carry, jax.random.PRNGKey(1)))
-    traffic_per_env = traffic.total / num_envs
+    traffic_per_env = traffic.total / envs_per_device
     cells = sum(count * p.scenes.shape[0] * p.scenes.shape[1] for count, p in zip(env.num_envs, bucket_params,
                                                                                   strict=True)) / num_envs
-    variant = f"occant+heuristic, {agent_label(wrapped.agent_config)}{variant_suffix}"
+    on_devices = f", on {devices} {jax.devices()[0].platform} devices, each its share" if devices > 1 else ""
+    variant = f"occant+heuristic, {agent_label(wrapped.agent_config)}{variant_suffix}{on_devices}"
     writer.add(benchmark="env_step", variant=variant, num_envs=num_envs, grid=grid, num_buckets=num_buckets,
                cells_per_env=cells, steps_per_second=rate, us_per_env_step=1e6 / rate,
                compile_seconds=compile_seconds, device_memory_mb=None if memory is None else memory / 2**20,
@@ -193,11 +208,21 @@ def main(argv=None):
     parser.add_argument("--active-chunks", type=int, nargs="+", default=None,
                         help="geodesic.SweepLayout.active_chunks values to time, each in the same run (0: nothing "
                              "left out; default the backend's layout)")
+    parser.add_argument("--devices", type=int, nargs="+", default=[1],
+                        help="devices to spread the envs over, each in the same run (default 1; on a CPU set "
+                             "XLA_FLAGS=--xla_force_host_platform_device_count=N first)")
     parser.add_argument("--bandwidth", type=float, default=H100_BANDWIDTH,
                         help="memory bandwidth in bytes/s for the memory-bound ceiling (default an H100's 3.35e12)")
     arguments = parser.parse_args(argv)
     if any(chunks < 0 for chunks in arguments.active_chunks or []):
         parser.error(f"--active-chunks must be >= 0 (0: nothing left out), got {arguments.active_chunks}")
+    available = len(jax.devices())
+    if any(not 1 <= devices <= available for devices in arguments.devices):
+        parser.error(f"--devices must be in [1, {available}] (the devices JAX sees), got {arguments.devices}; on a CPU "
+                     f"set XLA_FLAGS=--xla_force_host_platform_device_count={max(arguments.devices)} before the run")
+    if any(num_envs % devices for num_envs in arguments.batches for devices in arguments.devices):
+        parser.error(f"every --batches value must be a multiple of every --devices value, got {arguments.batches} "
+                     f"and {arguments.devices}")
     writer = ResultWriter("env", COLUMNS)
     writer.header()
     agents, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes,
@@ -214,10 +239,11 @@ def main(argv=None):
             for num_buckets in arguments.num_buckets:
                 for agent in agents.values():
                     for active_chunks in arguments.active_chunks or [None]:
-                        setting, suffix = chunk_setting(active_chunks)
-                        with setting:  # the step is traced, compiled and timed inside it
-                            bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets,
-                                      numpy_rate, arguments.bandwidth, suffix)
+                        for devices in arguments.devices:
+                            setting, suffix = chunk_setting(active_chunks)
+                            with setting:  # the step is traced, compiled and timed inside it
+                                bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets,
+                                          numpy_rate, arguments.bandwidth, suffix, devices)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

@@ -8,6 +8,13 @@ the evaluation sweep are the same functions as on one device: XLA's SPMD partiti
 device's share of the envs and inserts the all-reduce that averages the gradients (the loss is
 a mean over the sharded batch). On one device nothing changes.
 
+The env step itself runs on each device's share alone (``per_device``, ``PerDeviceEnv``: a
+``shard_map`` with no communication). Left to the partitioner, the step's own cross-batch
+operations (``geodesic.active_only`` sorts the batch to run only the unsettled fields) made it
+gather the batch: on the 2-core CPU with its two cores as two devices
+(``XLA_FLAGS=--xla_force_host_platform_device_count=2``), the partitioned step at 256 envs ran 0.83x
+one device's, the per-device step 1.2-1.3x (docs/design/performance.md, "Both cores").
+
 Several hosts: call ``initialize()`` first on every host (``jax.distributed.initialize``,
 reading the coordinator address and process ids from the arguments or from JAX's environment
 variables); ``jax.devices()`` then lists every host's devices and the mesh spans them all.
@@ -18,6 +25,11 @@ from __future__ import annotations
 import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+try:  # jax >= 0.7
+    from jax import shard_map as _shard_map
+except ImportError:  # pragma: no cover - older jax (the device machine's may be)
+    from jax.experimental.shard_map import shard_map as _shard_map
 
 AXIS = "envs"
 
@@ -77,3 +89,53 @@ def shard_runner_state(runner_state, mesh: Mesh, seed_axis: bool = False):
         hidden=split(runner_state.hidden), episode_start=split(runner_state.episode_start),
         episode_return=split(runner_state.episode_return), episode_length=split(runner_state.episode_length),
     )
+
+
+def per_device(function, mesh: Mesh, batched):
+    """``function`` run on each device's share of the batch alone (a ``shard_map``, no communication).
+
+    ``batched``: per positional argument, whether it is split along its leading (batch) axis or
+    replicated; every output is split along its leading axis, each device's share in device order,
+    so a function whose outputs are per-env in the order of its inputs returns them in the same order."""
+    in_specs = tuple(PartitionSpec(AXIS) if split else PartitionSpec() for split in batched)
+    options = {"mesh": mesh, "in_specs": in_specs, "out_specs": PartitionSpec(AXIS)}
+    try:
+        return _shard_map(function, **options, check_vma=False)
+    except TypeError:  # pragma: no cover - older jax names the check check_rep
+        return _shard_map(function, **options, check_rep=False)
+
+
+class PerDeviceEnv:
+    """A batched env (``reset_batch`` / ``step_batch``, as ``ppo.Trainer`` calls them) stepped on each
+    device's share of its envs alone (``per_device``). ``env``: a ``buckets.BucketedEnv`` (each device
+    gets the same share of every bucket, ``buckets.make_bucketed``'s ``multiple``) or a per-env env
+    (``reset`` / ``step``, vmapped on each device).
+
+    The envs' order along the batch is the devices' in turn, each its share of every bucket in bucket
+    order (a bucketed env on one device orders them by bucket alone); the per-bucket states are each
+    split along their own batch axis. PPO does not depend on the order."""
+
+    def __init__(self, env, mesh: Mesh):
+        from jaxcam.buckets import BucketedEnv  # buckets imports nothing of this module's
+
+        self.env, self.mesh = env, mesh
+        devices = mesh.devices.size
+        if isinstance(env, BucketedEnv):
+            for count in env.num_envs:
+                check_divisible(count, mesh, "each bucket's envs")
+            local = BucketedEnv(env.env, tuple(count // devices for count in env.num_envs))
+            reset, step = local.reset_batch, local.step_batch
+        else:
+            reset = jax.vmap(env.reset, in_axes=(0, None))
+            step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+        self._reset = per_device(reset, mesh, (True, False))
+        self._step = per_device(step, mesh, (True, True, True, False))
+
+    def __getattr__(self, name):  # config, action_space, total_envs, ...: the env's own
+        return getattr(self.env, name)
+
+    def reset_batch(self, keys, params):
+        return self._reset(keys, params)
+
+    def step_batch(self, keys, states, actions, params):
+        return self._step(keys, states, actions, params)

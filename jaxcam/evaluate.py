@@ -93,8 +93,10 @@ def found_call_metrics(wrapped) -> tuple[str, ...]:
     return FALSE_FOUND_METRICS
 
 
-def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
-    """A jitted function (params, episode_index int32[B], keys [B], camera_params) -> (final metrics, curves).
+def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int, mesh=None):
+    """A jitted function (params, episode_index int32[B], keys [B], camera_params) -> (final metrics, curves);
+    with a ``mesh`` of several devices each device plays its share of the episodes alone
+    (``distributed.per_device``), the results in the same order.
 
     ``camera`` is a ``CameraPolicy`` (rule-based or learned). Each env plays one episode
     for ``num_steps`` steps; metrics are taken on the step its episode ended, and the curves
@@ -132,7 +134,10 @@ def make_sweep(wrapped: PlannerCameraEnv, camera: CameraPolicy, num_steps: int):
         record = carry[4] | {"camera_return": carry[5]}
         return record, {"explored_area": area_curve, "all_goals_seen": seen_curve}
 
-    return jax.jit(jax.vmap(one_episode, in_axes=(None, 0, 0, None)))
+    sweep = jax.vmap(one_episode, in_axes=(None, 0, 0, None))
+    if mesh is not None and mesh.devices.size > 1:
+        sweep = distributed.per_device(sweep, mesh, (False, True, True, False))
+    return jax.jit(sweep)
 
 
 class Evaluator:
@@ -168,7 +173,7 @@ class Evaluator:
         self.num_steps = world.step_budget if num_steps is None else num_steps
         self.progress, self.name = progress, self.played.name
         self.camera = self.played.camera(world.heading_step_degrees)
-        self.sweep = make_sweep(self.wrapped, self.camera, self.num_steps)
+        self.sweep = make_sweep(self.wrapped, self.camera, self.num_steps, self.mesh)
         self.batch_size = batch_size
         self._compiled: dict = {}  # (bucket, chunk size, camera weights' shapes) -> the compiled sweep
         if self.mesh is not None:

@@ -58,6 +58,8 @@ def _build(config: TrainConfig) -> Setup:
     ppo = config.ppo
     wrapped, params = buckets.make_bucketed(*training_env(config), config.num_buckets, ppo.num_envs,
                                             mesh.devices.size)
+    if mesh.devices.size > 1:  # each device steps its share of the envs alone (distributed.PerDeviceEnv)
+        wrapped = distributed.PerDeviceEnv(wrapped, mesh)
     network = learned_network(agent.navigation, agent.camera, config.network, config.end_to_end, config.num_goals)
     trainer = make_trainer(ppo, wrapped, params, network, info_keys=INFO_KEYS)
     updates_per_chunk = max(1, min(ppo.num_updates, config.log_every // ppo.batch_size))
