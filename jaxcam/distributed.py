@@ -120,6 +120,7 @@ class PerDeviceEnv:
 
         self.env, self.mesh = env, mesh
         devices = mesh.devices.size
+        self.bucket_counts = env.num_envs if isinstance(env, BucketedEnv) else None
         if isinstance(env, BucketedEnv):
             for count in env.num_envs:
                 check_divisible(count, mesh, "each bucket's envs")
@@ -130,6 +131,15 @@ class PerDeviceEnv:
             step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
         self._reset = per_device(reset, mesh, (True, False))
         self._step = per_device(step, mesh, (True, True, True, False))
+
+    def order(self, num_envs: int | None = None) -> np.ndarray:
+        """int[num_envs]: for each env of this batch (the devices' order), its index in the same env's batch on
+        one device (bucket by bucket). A per-env env's batch keeps its order (pass its ``num_envs``)."""
+        counts = self.bucket_counts or (num_envs,)
+        devices = self.mesh.devices.size
+        firsts = np.cumsum((0, *counts))[:-1]
+        return np.concatenate([first + device * (count // devices) + np.arange(count // devices)
+                               for device in range(devices) for first, count in zip(firsts, counts, strict=True)])
 
     def __getattr__(self, name):  # config, action_space, total_envs, ...: the env's own
         return getattr(self.env, name)

@@ -44,6 +44,13 @@ def test_evaluation_metrics_are_identical_on_four_devices(report):
     assert report["curve_difference"]["all_goals_seen"] == 0 and report["curve_difference"]["success_by_step"] == 0
 
 
+def test_a_bucketed_env_on_each_devices_share_steps_the_same_envs(report):
+    # distributed.PerDeviceEnv: each of the 4 devices steps its share of both buckets alone; the same envs (in
+    # its device-major order) get the same observations and rewards as on one device.
+    assert report["bucketed_spread"] == 4
+    assert report["bucketed_difference"] <= 1e-5
+
+
 def test_device_count_errors_name_the_fix():
     with pytest.raises(ValueError, match=r"--devices must be in \[1, "):
         distributed.make_mesh(0)

@@ -1,18 +1,23 @@
 """Run by tests/test_distributed.py in a fresh process with 4 CPU devices (XLA_FLAGS set there).
 
 Prints one JSON line: the largest parameter difference after one PPO update on 1 and on 4
-devices with the same 8 envs, how many devices the env state was spread on, and an evaluation
-sweep's metrics and curves on 1 and on 4 devices.
+devices with the same 8 envs, how many devices the env state was spread on, an evaluation
+sweep's metrics and curves on 1 and on 4 devices, and how far a bucketed env stepped on each
+device's share (``distributed.PerDeviceEnv``) is from the same envs on one device.
 """
 
 import dataclasses
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import distributed, evaluate
+from jaxcam import buckets, distributed, evaluate
+from jaxcam.agents import PlannerCameraEnv
+from jaxcam.config import AgentConfig
 from jaxcam.episodes import subset
+from jaxcam.registry import make
 from jaxcam.scenario import ScenarioConfig
 from jaxcam.training import TrainConfig, build, initial_runner_state, place
 
@@ -41,6 +46,37 @@ def evaluation(devices: int):
     return {name: summary[name] for name in evaluate.METRICS}, summary["curves"]
 
 
+def bucketed_steps(devices: int = 4, steps: int = 6):
+    """The largest difference of the observations and rewards over ``steps`` steps of a 2-bucket env, on one
+    device and on ``devices`` (each its share of each bucket), the same envs compared, and the devices the
+    per-bucket states were spread on."""
+    env, params = make(family="houseexpo", split="train", num_scenes=8, num_episodes=16, mapper="anticipated",
+                       reward="camera")
+    wrapped = PlannerCameraEnv(env, "occant", AgentConfig(planner="incremental", planning_stride=2))
+    single, bucket_params = buckets.make_bucketed(wrapped, params, 2, 16, devices)
+    mesh = distributed.make_mesh(devices)
+    spread = distributed.PerDeviceEnv(single, mesh)
+    order = spread.order()  # env i of the spread batch is env order[i] of the one-device batch
+    keys = jax.random.split(jax.random.PRNGKey(3), 16)
+    one = jax.jit(single.reset_batch)(keys, bucket_params)
+    many = jax.jit(spread.reset_batch)(keys[order], distributed.replicate(bucket_params, mesh))
+    difference = 0.0
+    step_one, step_many = jax.jit(single.step_batch), jax.jit(spread.step_batch)
+    for step in range(steps):
+        actions = jnp.asarray(np.arange(16) % 3, jnp.int32)
+        step_keys = jax.random.split(jax.random.PRNGKey(10 + step), 16)
+        observation_one, state_one, reward_one, *_ = step_one(step_keys, one[1], actions, bucket_params)
+        observation_many, state_many, reward_many, *_ = step_many(step_keys[order], many[1], actions[order],
+                                                                  bucket_params)
+        for a, b in zip(jax.tree_util.tree_leaves((observation_one, reward_one)),
+                        jax.tree_util.tree_leaves((observation_many, reward_many)), strict=True):
+            difference = max(difference, float(np.max(np.abs(np.asarray(a, np.float64)[order]
+                                                              - np.asarray(b, np.float64)))))
+        one, many = (observation_one, state_one), (observation_many, state_many)
+    states_spread = len(jax.tree_util.tree_leaves(many[1])[0].sharding.device_set)
+    return difference, states_spread
+
+
 def main():
     single, single_loss, _ = one_update(1)
     sharded, sharded_loss, spread = one_update(4)
@@ -50,7 +86,9 @@ def main():
     metrics_four, curves_four = evaluation(4)
     curve_difference = {name: float(np.max(np.abs(np.subtract(curves_one[name], curves_four[name]))))
                         for name in curves_one}
+    bucketed_difference, bucketed_spread = bucketed_steps()
     print(json.dumps({"devices": len(jax.devices()), "spread": spread, "parameter_difference": difference,
+                      "bucketed_difference": bucketed_difference, "bucketed_spread": bucketed_spread,
                       "parameter_scale": scale, "loss": [single_loss, sharded_loss],
                       "metrics": [metrics_one, metrics_four], "curve_difference": curve_difference}))
 
