@@ -269,3 +269,42 @@ def test_cpu_preset_refuses_a_run_without_a_policy(tmp_path, capsys):
 
     assert cpu_preset.main(["--runs", str(tmp_path), "--out", str(tmp_path / "table")]) == 2
     assert "holds no trained policy" in capsys.readouterr().err
+
+
+def _training_start(directory, entropies, motor_uses, returns):
+    directory.mkdir(parents=True)
+    records = [{"update": index + 1, "frames": 100 * (index + 1), "entropy": entropy, "motor_use": motor,
+                "episode_return": value, "episodes_done": 0 if value is None else 1}
+               for index, (entropy, motor, value) in enumerate(zip(entropies, motor_uses, returns, strict=True))]
+    for record in records:  # an update in which no episode ended carries zeros (train's logs)
+        if record["episode_return"] is None:
+            record["episode_return"], record["motor_use"] = 0.0, 0.0
+    (directory / "metrics.jsonl").write_text("\n".join(json.dumps(record) for record in records) + "\n")
+
+
+def test_training_starts_tabulate_each_seed_by_fifths_beside_its_held_out_return(tmp_path, capsys):
+    from experiments import training_starts
+
+    run = tmp_path / "run-a"
+    # Ten updates: fifths of two. The episode metrics count only the updates in which episodes ended.
+    _training_start(run / "seed-0", [0.4] * 2 + [0.2] * 8, [0.1] * 10, [10.0, None] + [30.0] * 8)
+    _training_start(run / "seed-1", [0.4] * 10, [0.3] * 10, [5.0] * 10)
+    table = tmp_path / "table.json"
+    table.write_text(json.dumps({"results": [
+        {"agent": "occant+fixed", "camera_return": 100.0},
+        {"agent": "occant+expo", "run": "run-a", "training_seed": "seed-0", "camera_return": 150.0}]}))
+    out = tmp_path / "starts"
+    assert training_starts.main(["--runs", str(run), "--tables", str(table), "--out", str(out)]) == 0
+    text = out.with_suffix(".md").read_text()
+    assert "| run-a | seed-0 | 10 | 0.40 / 0.20 / 0.20 / 0.20 / 0.20 | 10.0 / 10.0 / 10.0 / 10.0 / 10.0 | " \
+           "10 / 30 / 30 / 30 / 30 | 150.0 |" in text
+    assert "| run-a | seed-1 | 10 | 0.40 / 0.40 / 0.40 / 0.40 / 0.40 | 30.0 / 30.0 / 30.0 / 30.0 / 30.0 | " \
+           "5 / 5 / 5 / 5 / 5 | - |" in text  # no held-out row for this seed
+    assert "same episodes: 100.0" in text and out.with_suffix(".png").exists()
+
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"results": [{"agent": "occant+fixed", "camera_return": 90.0}]}))
+    assert training_starts.main(["--runs", str(run), "--tables", str(table), str(other), "--out", str(out)]) == 2
+    assert "fixed cameras differ" in capsys.readouterr().err
+    assert training_starts.main(["--runs", str(tmp_path / "missing"), "--out", str(out)]) == 2
+    assert "no such run directory" in capsys.readouterr().err
