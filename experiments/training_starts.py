@@ -11,11 +11,17 @@ Command (the run directories of ``python -m jaxcam.train --preset cpu ...``, or 
 
 Per training seed (``RUN/seed-<s>``), from its ``metrics.jsonl``: the mean over each fifth of its updates of the
 policy's entropy (PPO's, in nats, of the camera action), and over the updates in which episodes ended of the
-motor use and the camera return of those training episodes; and its held-out camera return from
-``--tables`` (``python -m experiments.cpu_preset``'s JSON: 200 houseexpo test episodes x 2 evaluation seeds, with the
-fixed camera's row on the same episodes). Writes ``OUT.md`` and ``OUT.png`` (entropy and motor use against
-frames, one line per seed, a colour per run, solid where the held-out camera return reaches the fixed camera's,
-dashed below).
+motor use and the camera return of those training episodes; and its held-out camera return from ``--tables``
+(``python -m experiments.cpu_preset``'s JSON: 200 houseexpo test episodes x 2 evaluation seeds, with the fixed
+camera's row on the same episodes).
+
+With ``--heading-episodes N`` each seed that holds its policy (``policy.npz``: the run directories of ``runs/``,
+not their committed copies) is also played on the first N houseexpo test episodes (evaluation seed 0, its actions
+sampled, as the tables play it), and a second table gives where its camera pointed relative to the body on the
+live steps: the share at each heading (+0 straight ahead).
+
+Writes ``OUT.md`` and ``OUT.png`` (entropy and motor use against frames, one line per seed, a colour per run,
+solid where the held-out camera return reaches the fixed camera's, dashed below).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import numpy as np
 from experiments.cpu_preset import read_metrics, seed_directories
 
 PARTS = 5
+HEADING_STEPS = 500  # the evaluation's step budget (WorldConfig.step_budget)
 COLUMNS = (("entropy", "entropy"), ("motor_use", "motor use"), ("episode_return", "training camera return"))
 
 
@@ -58,7 +65,66 @@ def held_out_returns(tables: list[Path]) -> tuple[dict, float | None]:
     return returns, (fixed.pop() if fixed else None)
 
 
-def seed_rows(run: Path, returns: dict) -> list[dict]:
+_PLAYERS: dict = {}  # (the seed's agent and network settings, episodes) -> _player's result
+
+
+def _player(directory: Path, num_episodes: int):
+    """(play(camera weights) -> (relative headings, live) per episode and step, heading count, heading step in
+    degrees), compiled once for every seed that shares the agent and network settings (the weights are its
+    argument)."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxcam.agents import load_agent
+    from jaxcam.episodes import subset
+    from jaxcam.evaluate import Evaluator, agent_step, episode_set_for, start_episode
+    from jaxcam.scenario import ScenarioConfig
+
+    saved = json.loads((directory / "config.json").read_text())
+    key = (json.dumps(saved.get("network")), json.dumps(saved.get("train", {}).get("agents")),
+           saved.get("train", {}).get("agent"), num_episodes)
+    if key in _PLAYERS:
+        return _PLAYERS[key]
+    episode_set = subset(episode_set_for("houseexpo", "test", 3), num_episodes)
+    evaluator = Evaluator(load_agent(directory), ScenarioConfig(family="houseexpo", split="test"), episode_set,
+                          progress=False)
+    wrapped, camera, params = evaluator.wrapped, evaluator.camera, evaluator.bucket_params[0]
+    world = wrapped.config.core.world
+    count = world.heading_count
+
+    def episode(index, key, camera_params):
+        observation, state, camera_state, run_key = start_episode(wrapped, camera, params, index, key)
+
+        def body(carry, step_key):
+            observation, state, camera_state, done = carry
+            observation, state, camera_state, _, terminated, truncated, _ = agent_step(
+                wrapped, camera, params, camera_params, observation, state, camera_state, step_key)
+            pose = state.env.pose
+            return ((observation, state, camera_state, done | terminated | truncated),
+                    (jnp.mod(pose.camera_heading - pose.body_heading, count), ~done))
+
+        carry = (observation, state, camera_state, jnp.bool_(False))
+        return jax.lax.scan(body, carry, jax.random.split(run_key, HEADING_STEPS))[1]
+
+    indices = jnp.arange(num_episodes)
+    keys = jax.vmap(lambda index: jax.random.fold_in(jax.random.PRNGKey(0), index))(indices)
+    play = jax.jit(lambda camera_params: jax.vmap(episode, in_axes=(0, 0, None))(indices, keys, camera_params))
+    _PLAYERS[key] = (play, count, world.heading_step_degrees)
+    return _PLAYERS[key]
+
+
+def relative_headings(directory: Path, num_episodes: int) -> np.ndarray:
+    """float[heading_count]: the share of the live steps of the first ``num_episodes`` houseexpo test episodes
+    (evaluation seed 0) on which the seed's camera pointed k headings left of the body (k = 0 straight ahead)."""
+    from jaxcam.agents import load_agent
+
+    play, count, heading_step_degrees = _player(directory, num_episodes)
+    relative, live = play(load_agent(directory).camera(heading_step_degrees).params)
+    values = np.asarray(relative)[np.asarray(live)]
+    return np.bincount(values, minlength=count) / max(1, values.size)
+
+
+def seed_rows(run: Path, returns: dict, heading_episodes: int = 0) -> list[dict]:
     """One row per training seed of ``run`` (``returns``: ``held_out_returns``)."""
     rows = []
     for directory in seed_directories(run):
@@ -70,11 +136,32 @@ def seed_rows(run: Path, returns: dict) -> list[dict]:
                "held_out_return": returns.get((run.name, directory.name))}
         for name, _ in COLUMNS:
             row[name] = by_fifths(records, name)
+        if heading_episodes and (directory / "policy.npz").exists():
+            row["relative_headings"] = relative_headings(directory, heading_episodes).tolist()
         rows.append(row)
     return rows
 
 
-def markdown(rows: list[dict], command: str, fixed_return: float | None) -> str:
+def heading_lines(rows: list[dict], heading_episodes: int) -> list[str]:
+    """The table of where each played seed's camera pointed relative to the body."""
+    played = [row for row in rows if "relative_headings" in row]
+    if not played:
+        return []
+    count = len(played[0]["relative_headings"])
+    degrees = 360 // count
+    # Signed headings, right of the body negative, from right round to the back.
+    signed = sorted(range(count), key=lambda k: k - count if k > count // 2 else k)
+    names = [f"{(k - count if k > count // 2 else k) * degrees:+d}" for k in signed]
+    lines = ["", f"Where the camera pointed relative to the body (degrees, left positive), % of the live steps of the "
+             f"first {heading_episodes} houseexpo test episodes (evaluation seed 0, actions sampled):", "",
+             "| run | seed | " + " | ".join(names) + " |", "|---|---|" + "---|" * count]
+    for row in played:
+        shares = row["relative_headings"]
+        lines.append(f"| {row['run']} | {row['seed']} | " + " | ".join(f"{shares[k] * 100:.0f}" for k in signed) + " |")
+    return lines
+
+
+def markdown(rows: list[dict], command: str, fixed_return: float | None, heading_episodes: int = 0) -> str:
     def cells(values, scale=1.0, digits=2):
         return " / ".join("-" if np.isnan(value) else f"{value * scale:.{digits}f}" for value in values)
 
@@ -90,6 +177,7 @@ def markdown(rows: list[dict], command: str, fixed_return: float | None) -> str:
               "ended). The held-out camera return is the seed's row of the `--tables`, 200 houseexpo test episodes x 2 "
               f"evaluation seeds; the fixed camera's on the same episodes: "
               f"{'-' if fixed_return is None else f'{fixed_return:.1f}'}."]
+    lines += heading_lines(rows, heading_episodes)
     return "\n".join(lines) + "\n"
 
 
@@ -99,7 +187,8 @@ def figure(runs: list[Path], rows: list[dict], path: Path, fixed_return: float |
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    played = {(row["run"], row["seed"]): row["relative_headings"] for row in rows if "relative_headings" in row}
+    figure, axes = plt.subplots(1, 3 if played else 2, figsize=(16 if played else 11, 3.8))
     held_out = {(row["run"], row["seed"]): row["held_out_return"] for row in rows}
     for run_index, run in enumerate(runs):
         colour = f"C{run_index}"
@@ -117,10 +206,20 @@ def figure(runs: list[Path], rows: list[dict], path: Path, fixed_return: float |
             smoothed = np.convolve(motor, np.ones(window) / window, mode="valid") if window else motor
             ended_frames = np.asarray([record["frames"] for record in ended], np.float64)[window - 1:] / 1e3
             axes[1].plot(ended_frames, smoothed, color=colour, linestyle=style)
+            shares = played.get((run.name, directory.name))
+            if shares is not None:
+                count = len(shares)
+                signed = sorted(range(count), key=lambda k: k - count if k > count // 2 else k)
+                degrees = [(k - count if k > count // 2 else k) * 360 // count for k in signed]
+                axes[2].plot(degrees, [shares[k] * 100.0 for k in signed], color=colour, linestyle=style, marker=".")
     axes[0].set_title("policy entropy (nats) per update")
     axes[1].set_title("motor use of the training episodes (%, mean of 5)")
-    for axis in axes:
+    for axis in axes[:2]:
         axis.set_xlabel("frames per seed (thousands)")
+    if played:
+        axes[2].set_title("camera heading relative to the body (% of live test steps)")
+        axes[2].set_xlabel("degrees, left positive")
+    for axis in axes:
         axis.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     fixed = "-" if fixed_return is None else f"{fixed_return:.0f}"
@@ -137,6 +236,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", nargs="+", required=True, help="run directories (RUN/seed-<s> for each seed)")
     parser.add_argument("--out", required=True, help="OUT.md and OUT.png are written")
+    parser.add_argument("--heading-episodes", type=int, default=0,
+                        help="play each seed that holds its policy on this many houseexpo test episodes and tabulate "
+                             "its camera's heading relative to the body (default 0: off)")
     parser.add_argument("--tables", nargs="*", default=[],
                         help="experiments.cpu_preset JSON tables holding the seeds' held-out rows and the fixed camera")
     arguments = parser.parse_args(argv)
@@ -149,14 +251,14 @@ def main(argv=None) -> int:
         return 2
     try:
         returns, fixed_return = held_out_returns(tables)
-        rows = [row for run in runs for row in seed_rows(run, returns)]
+        rows = [row for run in runs for row in seed_rows(run, returns, arguments.heading_episodes)]
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     out = Path(arguments.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     command = "python -m experiments.training_starts " + " ".join(argv if argv is not None else sys.argv[1:])
-    out.with_suffix(".md").write_text(markdown(rows, command, fixed_return))
+    out.with_suffix(".md").write_text(markdown(rows, command, fixed_return, arguments.heading_episodes))
     figure(runs, rows, out.with_suffix(".png"), fixed_return)
     print(f"written to {out.with_suffix('.md')} and .png")
     return 0

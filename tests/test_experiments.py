@@ -308,3 +308,16 @@ def test_training_starts_tabulate_each_seed_by_fifths_beside_its_held_out_return
     assert "fixed cameras differ" in capsys.readouterr().err
     assert training_starts.main(["--runs", str(tmp_path / "missing"), "--out", str(out)]) == 2
     assert "no such run directory" in capsys.readouterr().err
+
+
+def test_training_starts_heading_table_orders_the_headings_from_right_round_to_left():
+    from experiments import training_starts
+
+    shares = [0.5, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25]  # ahead, one left, one right
+    lines = training_starts.heading_lines([{"run": "r", "seed": "seed-0", "relative_headings": shares}], 8)
+    header = next(line for line in lines if line.startswith("| run"))
+    names = header.strip("| ").split(" | ")
+    assert names[2:5] == ["-150", "-120", "-90"] and names[-1] == "+180"
+    row = lines[-1].strip("| ").split(" | ")
+    assert row[names.index("-30")] == "25" and row[names.index("+30")] == "25" and row[names.index("+0")] == "50"
+    assert training_starts.heading_lines([{"run": "r", "seed": "seed-0"}], 8) == []  # no seed played
