@@ -13,7 +13,7 @@ The env step itself runs on each device's share alone (``per_device``, ``PerDevi
 operations (``geodesic.active_only`` sorts the batch to run only the unsettled fields) made it
 gather the batch: on the 2-core CPU with its two cores as two devices
 (``XLA_FLAGS=--xla_force_host_platform_device_count=2``), the partitioned step at 256 envs ran 0.83x
-one device's, the per-device step 1.2-1.3x (docs/design/performance.md, "Both cores").
+one device's, the per-device step 1.2-1.3x (docs/design/performance.md, "Both cores as two devices").
 
 Several hosts: call ``initialize()`` first on every host (``jax.distributed.initialize``,
 reading the coordinator address and process ids from the arguments or from JAX's environment
@@ -135,6 +135,8 @@ class PerDeviceEnv:
     def order(self, num_envs: int | None = None) -> np.ndarray:
         """int[num_envs]: for each env of this batch (the devices' order), its index in the same env's batch on
         one device (bucket by bucket). A per-env env's batch keeps its order (pass its ``num_envs``)."""
+        if self.bucket_counts is None and num_envs is None:
+            raise ValueError("the order of a per-env env's batch needs its num_envs")
         counts = self.bucket_counts or (num_envs,)
         devices = self.mesh.devices.size
         firsts = np.cumsum((0, *counts))[:-1]
@@ -142,6 +144,8 @@ class PerDeviceEnv:
                                for device in range(devices) for first, count in zip(firsts, counts, strict=True)])
 
     def __getattr__(self, name):  # config, action_space, total_envs, ...: the env's own
+        if name == "env":  # not set yet (a copy being made): no recursion
+            raise AttributeError(name)
         return getattr(self.env, name)
 
     def reset_batch(self, keys, params):
