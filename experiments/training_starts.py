@@ -78,6 +78,7 @@ def _player(directory: Path, num_episodes: int):
     from jaxcam.agents import load_agent
     from jaxcam.episodes import subset
     from jaxcam.evaluate import Evaluator, agent_step, episode_set_for, start_episode
+    from jaxcam.kinematics import relative_camera_heading
     from jaxcam.scenario import ScenarioConfig
 
     saved = json.loads((directory / "config.json").read_text())
@@ -99,9 +100,8 @@ def _player(directory: Path, num_episodes: int):
             observation, state, camera_state, done = carry
             observation, state, camera_state, _, terminated, truncated, _ = agent_step(
                 wrapped, camera, params, camera_params, observation, state, camera_state, step_key)
-            pose = state.env.pose
             return ((observation, state, camera_state, done | terminated | truncated),
-                    (jnp.mod(pose.camera_heading - pose.body_heading, count), ~done))
+                    (relative_camera_heading(state.env.pose, world), ~done))
 
         carry = (observation, state, camera_state, jnp.bool_(False))
         return jax.lax.scan(body, carry, jax.random.split(run_key, HEADING_STEPS))[1]
