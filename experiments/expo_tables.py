@@ -21,11 +21,12 @@ Reads each run's final evaluation (``runs/NAME/final_<family>.json``, 3-ON, 5 se
   then the old reward's one-seed runs; ``motor_use.png`` draws the 3-seed runs;
 - ``all_runs.md``: every run found, with its options, beside the rule-based cameras (the
   investigation runs, such as the stay prior, appear only here);
-- ``expo_3seeds.md``: EXPO + occant with the authors' reward and settings (``expo-occant-3seeds``), each
-  training seed and their mean, beside the fixed and the heuristic camera on the same episodes and
-  evaluation seeds (``expo_3seeds_baseline_<family>.json``, ``python -m experiments.planner_table``; the
-  command is in ``BASELINE_COMMAND``), with the paired differences per episode, and ``expo_3seeds.png``
-  (SPL and camera return per family, each training seed a dot);
+- ``expo_3seeds.md``: EXPO + occant and EXPO + fbe with the authors' reward and settings (``SEEDED_RUNS``:
+  ``expo-occant-3seeds``, ``expo-fbe-3seeds``), each training seed and their mean, beside the same planner's
+  fixed and heuristic camera on the same episodes and evaluation seeds (``expo_3seeds_baseline_<family>.json``,
+  ``python -m experiments.planner_table``; the command is in ``BASELINE_COMMAND``), with the paired differences
+  per episode, and ``expo_3seeds.png`` / ``expo_fbe_3seeds.png`` (SPL and camera return per family, each
+  training seed a dot);
 - ``expo_learning_curves.png``: the training curves of every run found;
 - ``runs/NAME/``: each run's small files (config, metrics, final tables; each training seed's in
   ``seed-<s>/``), kept as evidence.
@@ -55,12 +56,15 @@ METRICS = ("spl", "ppl", "success", "progress", "motor_use")
 SMALL_FILES = ("config.json", "metrics.jsonl", "checkpoint.json", "final_houseexpo.md", "final_houseexpo.json",
                "final_transfer.md", "final_transfer.json", "final_large.md", "final_large.json", "learning_curves.png")
 SEEDED_RUN = "expo-occant-3seeds"  # the authors' reward and PPO settings, 3 training seeds in one process
+SEEDED_RUNS = {"occant": SEEDED_RUN, "fbe": "expo-fbe-3seeds"}  # planner -> its run with those settings
+SEEDED_FIGURES = {"occant": "expo_3seeds.png", "fbe": "expo_fbe_3seeds.png"}
 UNPENALISED_RUN = "expo-occant-no-turn-penalty-3seeds"  # the same without the turn penalty
 PAPER_MOTOR_USE = (5.70, 12.41)  # % of steps, with and without the turn penalty (paper Sec. 4.3)
 SEEDED_FAMILIES = ("houseexpo", "transfer", "large")
 SEEDED_METRICS = (*METRICS, "camera_return")
 BASELINE_COMMAND = ("python -m experiments.planner_table --family {family} --num-episodes 500 --seeds 0 1 "
-                    "--batch-size 250 --found-rule agent --agents occant+fixed occant+heuristic --resume "
+                    "--batch-size 250 --found-rule agent --agents occant+fixed occant+heuristic fbe+fixed "
+                    "fbe+heuristic --resume "
                     "--out experiments/results/expo_3seeds_baseline_{family}")
 
 
@@ -114,22 +118,25 @@ def matched_rules(results: Path, family: str, row: dict) -> list[dict]:
     return [rule for rule in rules if (rule["episode_set"], rule["seeds"]) == (row["episode_set"], row["seeds"])]
 
 
-def seeded_section(runs: Path, results: Path, family: str) -> str:
-    """One family's table of ``SEEDED_RUN`` beside the rule cameras evaluated on its episodes and seeds."""
-    row, seeds = final(runs, SEEDED_RUN, family), seed_rows(runs, SEEDED_RUN, family)
+def seeded_section(runs: Path, results: Path, family: str, planner: str = "occant") -> str:
+    """One family's table of ``planner``'s run of ``SEEDED_RUNS`` beside that planner's rule cameras evaluated on
+    its episodes and seeds."""
+    name = SEEDED_RUNS[planner]
+    title = f"## EXPO + {planner}: {family} test"
+    row, seeds = final(runs, name, family), seed_rows(runs, name, family)
     if row is None or not seeds:
-        return f"## {family} test\n\nnot run"
-    rules = matched_rules(results, family, row)
-    references = {camera: next((rule for rule in rules if rule["agent"] == f"occant+{camera}"), None)
+        return f"{title}\n\nnot run (`{name}` in {RUNS_FILE})"
+    rules = [rule for rule in matched_rules(results, family, row) if rule["agent"].startswith(f"{planner}+")]
+    references = {camera: next((rule for rule in rules if rule["agent"] == f"{planner}+{camera}"), None)
                   for camera in ("fixed", "heuristic")}
     compared = (("spl", "fixed"), ("success", "fixed"), ("spl", "heuristic"))
     header = ("| agent | " + " | ".join(column_label(m) for m in SEEDED_METRICS) + " | "
               + " | ".join(f"{column_label(metric)} - {camera}" for metric, camera in compared) + " |")
     lines = [header, "|---" * (len(SEEDED_METRICS) + len(compared) + 1) + "|"]
     labelled = [(rule["agent"], [rule]) for rule in rules]
-    labelled += [(f"occant+expo, training seed {seed}", [seed_row])
+    labelled += [(f"{planner}+expo, training seed {seed}", [seed_row])
                  for seed, seed_row in zip(row["training_seeds"], seeds, strict=True)]
-    labelled.append((f"**occant+expo, {len(seeds)} training seeds**", seeds))
+    labelled.append((f"**{planner}+expo, {len(seeds)} training seeds**", seeds))
     for label, members in labelled:
         summary = row if len(members) > 1 else members[0]
         values = " | ".join(f"{summary[m]:.1f} ± {summary[m + '_std']:.1f}" for m in SEEDED_METRICS)
@@ -143,7 +150,7 @@ def seeded_section(runs: Path, results: Path, family: str) -> str:
             "Differences: per episode, mean ± its standard error over the episodes.")
     if not rules:
         note += f" No rule cameras on these episodes yet: `{BASELINE_COMMAND.format(family=family)}` makes them."
-    return f"## {family} test\n\n" + "\n".join(lines) + "\n\n" + note
+    return f"{title}\n\n" + "\n".join(lines) + "\n\n" + note
 
 
 def turn_penalty_problem(penalised: dict | None, unpenalised: dict | None) -> str | None:
@@ -195,21 +202,24 @@ def motor_use_section(runs: Path, results: Path) -> str:
     return f"{title}\n\n" + "\n".join(lines) + "\n\n" + note
 
 
-def seeded_figure(runs: Path, results: Path, path: Path) -> bool:
-    """``SEEDED_RUN``'s SPL and camera return beside the rule cameras on the same episodes, one column per family
-    (each training seed a dot on EXPO's bar, the mean the bar); False when nothing is there to draw."""
+def seeded_figure(runs: Path, results: Path, path: Path, planner: str = "occant") -> bool:
+    """The SPL and camera return of ``planner``'s run of ``SEEDED_RUNS`` beside that planner's rule cameras on the
+    same episodes, one column per family (each training seed a dot on EXPO's bar, the mean the bar); False when
+    nothing is there to draw."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    families = [family for family in SEEDED_FAMILIES if final(runs, SEEDED_RUN, family) is not None]
+    run = SEEDED_RUNS[planner]
+    families = [family for family in SEEDED_FAMILIES if final(runs, run, family) is not None]
     if not families:
         return False
     figure, axes = plt.subplots(2, len(families), figsize=(4.2 * len(families), 6.4), squeeze=False)
     for column, family in enumerate(families):
-        row, seeds = final(runs, SEEDED_RUN, family), seed_rows(runs, SEEDED_RUN, family)
-        rules = {rule["agent"].split("+")[1]: rule for rule in matched_rules(results, family, row)}
+        row, seeds = final(runs, run, family), seed_rows(runs, run, family)
+        rules = {rule["agent"].split("+")[1]: rule for rule in matched_rules(results, family, row)
+                 if rule["agent"].startswith(f"{planner}+")}
         labels = [camera for camera in ("fixed", "heuristic") if camera in rules] + ["EXPO"]
         for axis, metric, name in ((axes[0][column], "spl", "SPL (%)"), (axes[1][column], "camera_return",
                                                                          "camera return")):
@@ -224,7 +234,7 @@ def seeded_figure(runs: Path, results: Path, path: Path) -> bool:
             axis.grid(axis="y", alpha=0.3)
         axes[0][column].set_title(f"{family} test ({row['num_episodes']} episodes x {len(row['seeds'])} seeds)")
     axes[0][0].legend(fontsize=8)
-    figure.suptitle("EXPO + occant, the authors' reward, 3 training seeds, beside the rule cameras")
+    figure.suptitle(f"EXPO + {planner}, the authors' reward, {len(seeds)} training seeds, beside the rule cameras")
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
@@ -365,9 +375,10 @@ def main(argv=None) -> int:
     write(results, "motor_use.md", "Camera-motor use with and without the turn penalty (paper: 5.70 % and 12.41 %)",
           motor_use_section(runs, results) + "\n\n## The old camera reward, one training seed each\n\n"
           + table(rows, ("motor_use", "spl")), command)
-    write(results, "expo_3seeds.md", "EXPO + occant with the authors' reward and settings, 3 training seeds, "
-          "beside the rule cameras on the same episodes",
-          "\n\n".join(seeded_section(runs, results, family) for family in SEEDED_FAMILIES), command)
+    write(results, "expo_3seeds.md", "EXPO with the authors' reward and settings, 3 training seeds, beside the "
+          "rule cameras on the same episodes",
+          "\n\n".join(seeded_section(runs, results, family, planner) for planner in SEEDED_RUNS
+                      for family in SEEDED_FAMILIES), command)
     write(results, "all_runs.md", "Every training run (houseexpo test; camera return = summed camera reward per "
           "episode)", all_runs_table(runs, found, results), command)
     for name in found:
@@ -390,8 +401,9 @@ def main(argv=None) -> int:
             learning_curves_figure([runs / name for name in curved], results / "expo_learning_curves.png",
                                    labels=curved)
             print(f"written {results / 'expo_learning_curves.png'}")
-        if seeded_figure(runs, results, results / "expo_3seeds.png"):
-            print(f"written {results / 'expo_3seeds.png'}")
+        for planner, figure in SEEDED_FIGURES.items():
+            if seeded_figure(runs, results, results / figure, planner):
+                print(f"written {results / figure}")
         if motor_use_figure(runs, results, results / "motor_use.png"):
             print(f"written {results / 'motor_use.png'}")
     missing = sorted(set(run_names()) - set(found))

@@ -66,7 +66,8 @@ def test_expo_tables_set_the_seeded_run_beside_rule_cameras_on_its_own_episodes(
     results.mkdir()
     fixed = _summary("occant+fixed", "houseexpo", 55.0, **same, per_episode={"spl": [0.7, 0.4], "success": [1.0, 0.0]})
     other = _summary("occant+heuristic", "houseexpo", 50.0, **{**same, "episode_set": "other"})
-    (results / "expo_3seeds_baseline_houseexpo.json").write_text(json.dumps({"results": [fixed, other]}))
+    fbe_fixed = _summary("fbe+fixed", "houseexpo", 45.0, **same, per_episode={"spl": [0.5, 0.5], "success": [1.0, 0.0]})
+    (results / "expo_3seeds_baseline_houseexpo.json").write_text(json.dumps({"results": [fixed, other, fbe_fixed]}))
 
     assert expo_tables.main(["--runs", str(runs), "--results", str(results)]) == 0
 
@@ -76,9 +77,18 @@ def test_expo_tables_set_the_seeded_run_beside_rule_cameras_on_its_own_episodes(
     assert "| occant+expo, training seed 2 | 90.0 ± 0.5" in text and "| +35.0 ± 5.0 |" in text
     assert "| occant+fixed | 55.0 ± 0.5" in text and "| - | - | - |" in text
     assert "occant+heuristic" not in text  # evaluated on other episodes: left out, never compared
-    assert "## large test\n\nnot run" in text
+    assert "## EXPO + occant: large test\n\nnot run" in text
+    assert "## EXPO + fbe: houseexpo test\n\nnot run" in text and "fbe+fixed" not in text  # each planner its own rules
     assert (results / "runs" / expo_tables.SEEDED_RUN / "seed-1" / "final_houseexpo.json").exists()
-    assert (results / "expo_3seeds.png").stat().st_size > 0
+    assert (results / "expo_3seeds.png").stat().st_size > 0 and not (results / "expo_fbe_3seeds.png").exists()
+
+    # The fbe run is set beside fbe's fixed camera, not occant's: 0.8 and 0.6 against 0.5 and 0.5.
+    _seeded_run(runs, expo_tables.SEEDED_RUNS["fbe"], [18.0, 19.0, 20.0], [[0.8, 0.6]] * 3)
+    assert expo_tables.main(["--runs", str(runs), "--results", str(results)]) == 0
+    fbe = (results / "expo_3seeds.md").read_text().split("## EXPO + fbe: houseexpo test")[1].split("##")[0]
+    assert "| fbe+fixed | 45.0 ± 0.5" in fbe and "| **fbe+expo, 3 training seeds** |" in fbe
+    assert "| +20.0 ± 10.0 |" in fbe and "occant+" not in fbe
+    assert (results / "expo_fbe_3seeds.png").stat().st_size > 0
 
 
 def _seeded_run(runs, name, motor_uses, spls, episode_set="abc"):

@@ -49,6 +49,7 @@ def observation_template(batch_size: int = 1, map_config: MapConfig = MapConfig(
         "map": jax.ShapeDtypeStruct((batch_size, crop, crop), jnp.uint8),
         "heuristic_direction": jax.ShapeDtypeStruct((batch_size,), jnp.int32),
         "upcoming_navigation_action": jax.ShapeDtypeStruct((batch_size,), jnp.int32),
+        "camera_relative_heading": jax.ShapeDtypeStruct((batch_size,), jnp.int32),
     }
 
 
