@@ -133,12 +133,22 @@ def keeping_rows(writer: ResultWriter):
             signal.signal(number, handler)
 
 
-class ResultWriter:
-    """Collects records, prints them as a table and writes markdown + JSON lines."""
+CUT_OFF = ": cut off (the rows measured before the process was killed, kept by the next run of this benchmark)"
 
-    def __init__(self, name: str, columns: list[str]):
+
+class ResultWriter:
+    """Collects records, prints them as a table and writes markdown + JSON lines into ``directory``
+    (default ``benchmarks/results``): NAME.md gets one section per run, NAME.jsonl one line per row.
+
+    Each row is also written at once to NAME.partial.md / .partial.jsonl, which ``write`` removes. A
+    process killed before ``write`` (a device call's hard limit: ``timeout -k`` sends SIGKILL when a long
+    compile or kernel holds off the SIGINT that ``keeping_rows`` catches) leaves them, and the next writer
+    of the same name appends them to NAME.md and NAME.jsonl first, its section marked as cut off."""
+
+    def __init__(self, name: str, columns: list[str], directory: Path | None = None):
         self.name = name
         self.columns = columns
+        self.directory = Path(directory) if directory is not None else RESULTS_DIRECTORY
         self.records: list[dict] = []
         self.context = {
             "commit": commit(),
@@ -147,24 +157,34 @@ class ResultWriter:
             "jax": jax.__version__,
             "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         }
+        self._keep_cut_off_run()
+
+    def _paths(self, suffix: str = "") -> tuple[Path, Path]:
+        return self.directory / f"{self.name}{suffix}.md", self.directory / f"{self.name}{suffix}.jsonl"
+
+    def _keep_cut_off_run(self) -> None:
+        """Append the rows a killed run of this benchmark left in NAME.partial.* to NAME.md / .jsonl."""
+        for partial, whole in zip(self._paths(".partial"), self._paths(), strict=True):
+            if partial.exists():
+                with whole.open("a") as handle:
+                    handle.write(partial.read_text())
+                partial.unlink()
+                print(f"kept the rows of a run cut off before it wrote them: appended {partial.name} to {whole.name}")
 
     def add(self, **record) -> dict:
         full = {**record, "commit": self.context["commit"], "device": self.context["device"],
                 "command": self.context["command"]}
         self.records.append(full)
         print(" | ".join(_format(full.get(column)) for column in self.columns), flush=True)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        markdown, jsonl = self._paths(".partial")
+        markdown.write_text(self._section(CUT_OFF))
+        jsonl.write_text(self._json_lines())
         return full
 
-    def header(self) -> None:
-        print(f"# {self.name}: {self.context['device']}, jax {self.context['jax']}, commit {self.context['commit']}")
-        print(" | ".join(self.columns), flush=True)
-
-    def write(self, directory: Path = RESULTS_DIRECTORY) -> tuple[Path, Path]:
-        directory.mkdir(parents=True, exist_ok=True)
-        markdown = directory / f"{self.name}.md"
-        jsonl = directory / f"{self.name}.jsonl"
+    def _section(self, note: str = "") -> str:
         lines = [
-            f"## {self.context['date']}: {self.context['device']}",
+            f"## {self.context['date']}: {self.context['device']}{note}",
             "",
             f"Command: `{self.context['command']}`; commit `{self.context['commit']}`; jax {self.context['jax']}.",
             "",
@@ -172,11 +192,25 @@ class ResultWriter:
             "|" + "---|" * len(self.columns),
         ]
         lines += ["| " + " | ".join(_format(record.get(c)) for c in self.columns) + " |" for record in self.records]
+        return "\n".join(lines) + "\n\n"
+
+    def _json_lines(self) -> str:
+        return "".join(json.dumps(record) + "\n" for record in self.records)
+
+    def header(self) -> None:
+        print(f"# {self.name}: {self.context['device']}, jax {self.context['jax']}, commit {self.context['commit']}")
+        print(" | ".join(self.columns), flush=True)
+
+    def write(self) -> tuple[Path, Path]:
+        """Append this run's section and rows (NAME.md, NAME.jsonl); the partial files go."""
+        self.directory.mkdir(parents=True, exist_ok=True)
+        markdown, jsonl = self._paths()
         with markdown.open("a") as handle:
-            handle.write("\n".join(lines) + "\n\n")
+            handle.write(self._section())
         with jsonl.open("a") as handle:
-            for record in self.records:
-                handle.write(json.dumps(record) + "\n")
+            handle.write(self._json_lines())
+        for partial in self._paths(".partial"):
+            partial.unlink(missing_ok=True)
         return markdown, jsonl
 
 

@@ -11,11 +11,11 @@ from benchmarks.harness import ResultWriter, keeping_rows
 
 @pytest.mark.parametrize("signal_number", [signal.SIGTERM, signal.SIGINT])
 @pytest.mark.parametrize("sigint_ignored", [False, True])
-def test_keeping_rows_survives_the_time_limits_signal(signal_number, sigint_ignored):
+def test_keeping_rows_survives_the_time_limits_signal(signal_number, sigint_ignored, tmp_path):
     # A background job of a non-interactive shell (and a pytest-xdist worker) starts with SIGINT ignored.
     outer = signal.signal(signal.SIGINT, signal.SIG_IGN if sigint_ignored else signal.default_int_handler)
     try:
-        writer = ResultWriter("harness_test", ["variant", "steps_per_second"])
+        writer = ResultWriter("harness_test", ["variant", "steps_per_second"], tmp_path)
         before = {number: signal.getsignal(number) for number in (signal.SIGTERM, signal.SIGINT)}
         with keeping_rows(writer):
             writer.add(variant="first", steps_per_second=1.0)
@@ -25,6 +25,26 @@ def test_keeping_rows_survives_the_time_limits_signal(signal_number, sigint_igno
         assert {number: signal.getsignal(number) for number in before} == before
     finally:
         signal.signal(signal.SIGINT, outer)
+
+
+def test_a_killed_run_leaves_its_rows_and_the_next_run_keeps_them(tmp_path):
+    # A process killed between two rows (SIGKILL: no handler runs, write() never comes).
+    killed = ResultWriter("harness_test", ["variant", "steps_per_second"], tmp_path)
+    killed.add(variant="row of the killed run", steps_per_second=210802.0)
+    del killed
+    assert not (tmp_path / "harness_test.md").exists()
+    assert "row of the killed run | 210,802" in (tmp_path / "harness_test.partial.md").read_text()
+
+    writer = ResultWriter("harness_test", ["variant", "steps_per_second"], tmp_path)
+    assert not any(path.name.startswith("harness_test.partial") for path in tmp_path.iterdir())
+    writer.add(variant="row of the next run", steps_per_second=1.0)
+    writer.write()
+    text = (tmp_path / "harness_test.md").read_text()
+    assert text.index("cut off") < text.index("row of the killed run") < text.index("row of the next run")
+    assert text.count("## ") == 2 and "cut off" not in text.split("row of the killed run")[1]
+    rows = [json.loads(line)["variant"] for line in (tmp_path / "harness_test.jsonl").read_text().splitlines()]
+    assert rows == ["row of the killed run", "row of the next run"]
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["harness_test.jsonl", "harness_test.md"]
 
 
 def test_chunk_setting_traces_the_step_in_the_named_chunks_and_labels_the_row():
@@ -84,7 +104,7 @@ def test_a_free_octile_line_is_the_geodesic_distance_of_its_end():
 def test_heuristic_kernel_benchmark_checks_its_variants_agree_and_writes_rows(tmp_path, monkeypatch):
     from benchmarks import harness, heuristic_kernel
 
-    monkeypatch.setattr(harness.ResultWriter.write, "__defaults__", (tmp_path,))
+    monkeypatch.setattr(harness, "RESULTS_DIRECTORY", tmp_path)
     heuristic_kernel.main(["--num-envs", "2", "--ball-chunks", "9", "4", "--repeats", "1"])
     rows = [json.loads(line) for line in (tmp_path / "heuristic_kernel.jsonl").read_text().splitlines()]
     assert [row["kernel"] for row in rows] == ["bounded, 9 squares", "bounded, 4 squares", "distance_field cut at R"]
