@@ -15,12 +15,11 @@ BATCH = 3
 
 
 def _observation(key, batch=BATCH):
-    map_key, heuristic_key, action_key, heading_key = jax.random.split(key, 4)
+    map_key, heuristic_key, action_key = jax.random.split(key, 3)
     return {
         "map": jax.random.randint(map_key, (batch, 50, 50), 0, 3).astype(jnp.uint8),
         "heuristic_direction": jax.random.randint(heuristic_key, (batch,), 0, 36),
         "upcoming_navigation_action": jax.random.randint(action_key, (batch,), 0, 3),
-        "camera_relative_heading": jax.random.randint(heading_key, (batch,), 0, 12),
     }
 
 
@@ -64,18 +63,13 @@ def test_an_ablated_input_changes_nothing_and_a_kept_one_does(switch, entry):
         assert differs == should_matter, (switch, config)
 
 
-def test_the_camera_heading_is_read_only_when_asked_for():
-    # Off by default (the paper's inputs); --camera-heading-input adds it.
-    for config, should_matter in ((ExpoConfig(hidden_size=32), False),
-                                  (ExpoConfig(hidden_size=32, use_camera_heading=True), True)):
-        network, params, observation, hidden = _init(config)
-        other = {**observation, "camera_relative_heading": (observation["camera_relative_heading"] + 6) % 12}
-        start = jnp.zeros(BATCH, bool)
-        _, logits, value = network.apply(params, hidden, observation, start)
-        _, other_logits, other_value = network.apply(params, hidden, other, start)
-        differs = not (np.allclose(logits, other_logits) and np.allclose(value, other_value))
-        assert differs == should_matter, config
-    assert params["params"]["camera_heading_embedding"]["embedding"].shape == (12, 32)
+def test_a_run_saved_with_the_removed_heading_switch_loads_at_its_default_and_not_with_it():
+    from jaxcam.agents.learned import network_from_config
+
+    saved = {**dataclasses.asdict(ExpoConfig(hidden_size=8)), "use_camera_heading": False}
+    assert network_from_config(saved).config == ExpoConfig(hidden_size=8)
+    with pytest.raises(ValueError, match="--camera-heading-input, an option removed after commit 134ee08"):
+        network_from_config({**saved, "use_camera_heading": True})
 
 
 def test_no_input_at_all_is_refused():

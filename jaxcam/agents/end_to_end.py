@@ -354,8 +354,6 @@ def make_network(navigation: str, camera: str, network_config: EndToEndConfig, c
     _require(navigation in END_TO_END_NAVIGATION, f"unknown end-to-end navigation {navigation!r}; use one of "
                                                   f"{', '.join(END_TO_END_NAVIGATION)}")
     _require(camera in VARIANTS, f"unknown end-to-end camera {camera!r}; use one of {', '.join(VARIANTS)}")
-    _require(not camera_config.use_camera_heading, "--camera-heading-input is an input of EXPO's camera network; "
-                                                   "the end-to-end networks do not read it, so drop the option")
     config = env.config
     return EndToEndNetwork(navigation, camera, network_config.validate(), camera_config.validate(),
                            num_colors=config.episode.num_colors,

@@ -49,7 +49,6 @@ def observation_template(batch_size: int = 1, map_config: MapConfig = MapConfig(
         "map": jax.ShapeDtypeStruct((batch_size, crop, crop), jnp.uint8),
         "heuristic_direction": jax.ShapeDtypeStruct((batch_size,), jnp.int32),
         "upcoming_navigation_action": jax.ShapeDtypeStruct((batch_size,), jnp.int32),
-        "camera_relative_heading": jax.ShapeDtypeStruct((batch_size,), jnp.int32),
     }
 
 
@@ -58,8 +57,23 @@ def _tuples(payload: dict) -> dict:
     return {name: tuple(value) if isinstance(value, list) else value for name, value in payload.items()}
 
 
+# An ExpoConfig field of commits e73b0e4..134ee08 that is gone (docs/design/ppo.md, "The camera's heading as an
+# input"): a run saved then names it, at its default unless it trained with the option.
+_REMOVED_FIELDS = {"use_camera_heading": (False, "--camera-heading-input", "134ee08")}
+
+
+def expo_config(payload: dict) -> ExpoConfig:
+    """The ExpoConfig of a run's saved "network" dict; ValueError for a run that used a removed option."""
+    payload = dict(payload)
+    for name, (default, option, last_commit) in _REMOVED_FIELDS.items():
+        if payload.pop(name, default) != default:
+            raise ValueError(f"this run trained with {option}, an option removed after commit {last_commit}; "
+                             f"load it from that commit (git checkout {last_commit})")
+    return ExpoConfig(**_tuples(payload))
+
+
 def network_from_config(payload: dict) -> ExpoNetwork:
-    return ExpoNetwork(ExpoConfig(**_tuples(payload)).validate())
+    return ExpoNetwork(expo_config(payload).validate())
 
 
 def learned_network(navigation: str, camera: str, camera_config: ExpoConfig,
@@ -152,7 +166,7 @@ def load_policy(run_dir, greedy: bool = False) -> tuple[CameraPolicy, dict]:
     navigation, _, camera = saved_agent(config).partition("+")
     if navigation not in end_to_end.END_TO_END_NAVIGATION:
         return load_camera_policy(run_dir, greedy)
-    network = learned_network(navigation, camera, ExpoConfig(**_tuples(config["network"])),
+    network = learned_network(navigation, camera, expo_config(config["network"]),
                               saved_end_to_end_config(config), saved_field(config, "num_goals", 3))
     path = Path(run_dir) / checkpoint.POLICY
     params = finite_policy(checkpoint.load_tree(path, weights_template(network)), path)

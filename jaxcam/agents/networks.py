@@ -11,8 +11,6 @@ switch for the Table 2 ablations:
   paper's numbers (the paper's text says strides 2, 2, 1 and FC 512);
 - heuristic direction: the theta* bin relative to the camera, a learned 32-d embedding;
 - navigation action: the planner's upcoming action, a learned 32-d embedding;
-- (ours, off by default: ``use_camera_heading``) the camera's heading relative to the body, the
-  motor's angle, a learned 32-d embedding;
 
 concatenated into a one-layer GRU (768 wide, ref ``hidden_size``), then one linear head for the
 3 camera actions and one for the value.
@@ -31,7 +29,7 @@ import tyro
 from flax import linen as nn
 
 from jaxcam import kinematics
-from jaxcam.config import HeuristicConfig, WorldConfig, _require
+from jaxcam.config import HeuristicConfig, _require
 
 MAP_CLASSES = 4  # unknown, free, obstacle (the values of the global map); ref embeds 4 classes
 
@@ -48,11 +46,6 @@ class ExpoConfig:
     """Ablation: --no-heuristic-input: the network does not see the heuristic direction theta*."""
     use_navigation_action: Annotated[bool, tyro.conf.arg(name="navigation_action_input")] = True
     """Ablation: --no-navigation-action-input: the network does not see the planner's upcoming action."""
-    use_camera_heading: Annotated[bool, tyro.conf.arg(name="camera_heading_input")] = False
-    """Ours, not the paper's: --camera-heading-input: the network also sees the camera's heading relative to
-    the body (the motor's angle, one of the world's headings), as a learned embedding. The paper's inputs do
-    not say where the camera points against the body, so a still camera cannot tell that it looks sideways
-    (RESULTS, "Why a start fails")."""
     map_channels: tuple[int, int, int] = (32, 64, 32)
     """Widths of the map CNN's three convolutions (ref MapCNN; the paper gives kernels and strides only)."""
     map_strides: tuple[int, int, int] = (2, 1, 1)
@@ -166,7 +159,6 @@ class ExpoNetwork(nn.Module):
     num_heuristic_bins: int = HeuristicConfig().direction_bins
     num_navigation_actions: int = kinematics.NUM_NAVIGATION_ACTIONS
     num_camera_actions: int = kinematics.NUM_CAMERA_ACTIONS
-    num_camera_headings: int = WorldConfig().heading_count
 
     def setup(self):
         config = self.config
@@ -177,8 +169,6 @@ class ExpoNetwork(nn.Module):
             self.heuristic_embedding = nn.Embed(self.num_heuristic_bins, config.embedding_size)
         if config.use_navigation_action:
             self.navigation_embedding = nn.Embed(self.num_navigation_actions, config.embedding_size)
-        if config.use_camera_heading:
-            self.camera_heading_embedding = nn.Embed(self.num_camera_headings, config.embedding_size)
         self.gru = nn.GRUCell(config.hidden_size)
         self.actor = nn.Dense(self.num_camera_actions, kernel_init=_orthogonal(0.01))
         self.critic = nn.Dense(1, kernel_init=_orthogonal(1.0))
@@ -218,8 +208,6 @@ class ExpoNetwork(nn.Module):
             features.append(self.heuristic_embedding(observation["heuristic_direction"].astype(jnp.int32)))
         if config.use_navigation_action:
             features.append(self.navigation_embedding(observation["upcoming_navigation_action"].astype(jnp.int32)))
-        if config.use_camera_heading:
-            features.append(self.camera_heading_embedding(observation["camera_relative_heading"].astype(jnp.int32)))
         prior = self.prior_logits(observation)
         if prior is not None:
             features.append(prior)

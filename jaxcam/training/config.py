@@ -292,7 +292,7 @@ LEGACY_VALUES = {"training_step_budget": 500, "found_rule": "oracle", "clip_deca
 
 # Fields whose option is not their name (jaxcam.agents.networks.ExpoConfig's input switches).
 _OPTION_NAMES = {"use_map": "map_input", "use_heuristic": "heuristic_input",
-                 "use_navigation_action": "navigation_action_input", "use_camera_heading": "camera_heading_input"}
+                 "use_navigation_action": "navigation_action_input"}
 
 
 def command_line(config: TrainConfig, base: TrainConfig | None = None, prefix: str = "python -m jaxcam.train") -> str:
