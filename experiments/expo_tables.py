@@ -111,11 +111,13 @@ def paired_difference(rows: list[dict], references: list[dict], metric: str) -> 
     return f"{100 * values.mean():+.1f} ± {100 * values.std(ddof=1) / np.sqrt(values.size):.1f}"
 
 
-def matched_rules(results: Path, family: str, row: dict) -> list[dict]:
-    """The rule cameras of ``expo_3seeds_baseline_<family>.json`` evaluated on ``row``'s episodes and seeds."""
+def matched_rules(results: Path, family: str, row: dict, planner: str) -> list[dict]:
+    """``planner``'s rule cameras of ``expo_3seeds_baseline_<family>.json`` evaluated on ``row``'s episodes and
+    seeds."""
     path = results / f"expo_3seeds_baseline_{family}.json"
     rules = json.loads(path.read_text())["results"] if path.exists() else []
-    return [rule for rule in rules if (rule["episode_set"], rule["seeds"]) == (row["episode_set"], row["seeds"])]
+    return [rule for rule in rules if (rule["episode_set"], rule["seeds"]) == (row["episode_set"], row["seeds"])
+            and rule["agent"].startswith(f"{planner}+")]
 
 
 def seeded_section(runs: Path, results: Path, family: str, planner: str = "occant") -> str:
@@ -126,7 +128,7 @@ def seeded_section(runs: Path, results: Path, family: str, planner: str = "occan
     row, seeds = final(runs, name, family), seed_rows(runs, name, family)
     if row is None or not seeds:
         return f"{title}\n\nnot run (`{name}` in {RUNS_FILE})"
-    rules = [rule for rule in matched_rules(results, family, row) if rule["agent"].startswith(f"{planner}+")]
+    rules = matched_rules(results, family, row, planner)
     references = {camera: next((rule for rule in rules if rule["agent"] == f"{planner}+{camera}"), None)
                   for camera in ("fixed", "heuristic")}
     compared = (("spl", "fixed"), ("success", "fixed"), ("spl", "heuristic"))
@@ -164,7 +166,7 @@ def turn_penalty_problem(penalised: dict | None, unpenalised: dict | None) -> st
 
 def heuristic_rule(results: Path, row: dict) -> list[dict]:
     """The heuristic camera's row on ``row``'s houseexpo episodes and seeds, for scale (empty when not made)."""
-    return [rule for rule in matched_rules(results, "houseexpo", row) if rule["agent"] == "occant+heuristic"]
+    return [rule for rule in matched_rules(results, "houseexpo", row, "occant") if rule["agent"] == "occant+heuristic"]
 
 
 def motor_use_section(runs: Path, results: Path) -> str:
@@ -218,8 +220,7 @@ def seeded_figure(runs: Path, results: Path, path: Path, planner: str = "occant"
     figure, axes = plt.subplots(2, len(families), figsize=(4.2 * len(families), 6.4), squeeze=False)
     for column, family in enumerate(families):
         row, seeds = final(runs, run, family), seed_rows(runs, run, family)
-        rules = {rule["agent"].split("+")[1]: rule for rule in matched_rules(results, family, row)
-                 if rule["agent"].startswith(f"{planner}+")}
+        rules = {rule["agent"].split("+")[1]: rule for rule in matched_rules(results, family, row, planner)}
         labels = [camera for camera in ("fixed", "heuristic") if camera in rules] + ["EXPO"]
         for axis, metric, name in ((axes[0][column], "spl", "SPL (%)"), (axes[1][column], "camera_return",
                                                                          "camera return")):
