@@ -331,3 +331,29 @@ def test_training_starts_heading_table_orders_the_headings_from_right_round_to_l
     row = lines[-1].strip("| ").split(" | ")
     assert row[names.index("-30")] == "25" and row[names.index("+30")] == "25" and row[names.index("+0")] == "50"
     assert training_starts.heading_lines([{"run": "r", "seed": "seed-0"}], 8) == []  # no seed played
+
+
+def test_camera_phases_split_the_evaluated_episodes_steps_into_search_and_approach(tmp_path):
+    """experiments.camera_phases on two procgen episodes: the agent's SPL and progress are the evaluator's on the
+    same episodes and seed (the same episodes were played), every step until the end is searching or approaching,
+    and the moving camera is off the body's heading on some of them."""
+    from experiments import camera_phases
+    from jaxcam.episodes import subset
+    from jaxcam.evaluate import Evaluator, episode_set_for
+    from jaxcam.scenario import ScenarioConfig
+
+    out = tmp_path / "phases"
+    assert camera_phases.main(["--agents", "fbe+heuristic", "--family", "procgen", "--num-episodes", "2",
+                               "--batch-size", "2", "--num-buckets", "1", "--out", str(out)]) == 0
+    (row,) = json.loads(out.with_suffix(".json").read_text())
+    summary = Evaluator("fbe+heuristic", ScenarioConfig(family="procgen", split="test", num_goals=3),
+                        subset(episode_set_for("procgen", "test", 3), 2), batch_size=2, progress=False)((0,))
+    for name in ("spl", "progress"):
+        np.testing.assert_allclose(np.asarray(summary["per_episode"][name]) * 100, row["per_episode"][name],
+                                   atol=0.01)  # the summary's per-episode values are rounded
+    assert row["progress"] > 0  # a goal was found: the comparison is not of zeros
+    steps = np.add(row["per_episode"]["search"], row["per_episode"]["approach"])
+    success = np.asarray(row["per_episode"]["success"]) > 0
+    assert np.all((steps > 0) & (steps <= 500)) and np.all(steps[success] < 500)  # the budget: 500 steps
+    assert 0 < row["camera_away"] < steps.mean() and row["spl_change"] is None
+    assert "| fbe+heuristic |" in out.with_suffix(".md").read_text()

@@ -1,0 +1,192 @@
+"""Where a planner agent's steps go, per camera: searching for the current goal, approaching it once seen.
+
+A moving camera can help the search (it sees more around the body) and cost the approach or the walk (the
+map ahead of the body is built later, so the planner walks into unexplored cells that turn out blocked).
+This plays rule agents on the same test episodes and counts, per episode, until it ends:
+
+- ``search``: steps while the current goal has not been seen (``EnvState.goals_seen``);
+- ``approach``: steps while it has, up to its FOUND;
+- ``collisions``: FORWARD moves blocked by the ground truth;
+- ``body turns``: the planner's TURN_LEFT / TURN_RIGHT;
+- ``camera away``: steps with the camera off the body's heading; ``camera behind``: more than 90 deg off it;
+- ``blind forward``: FORWARD moves whose target (``forward_step`` ahead of the body) was unexplored on the map;
+
+with SPL and success, and each agent's change against the first agent of its planner on the same episodes
+(``--agents`` in order: the first ``PLANNER+...`` is that planner's baseline), +- the paired standard error.
+
+Command (2 CPU cores, 3 buckets: about 2-4 minutes an agent)::
+
+    python -m experiments.camera_phases --out experiments/results/camera_phases_houseexpo
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxcam import kinematics
+from jaxcam.episodes import subset
+from jaxcam.evaluate import Evaluator, agent_step, episode_set_for, start_episode
+from jaxcam.scenario import ScenarioConfig
+
+COUNTS = ("search", "approach", "collisions", "body_turns", "camera_away", "camera_behind", "blind_forward")
+METRICS = ("spl", "success", "progress") + COUNTS
+LABELS = {"spl": "SPL", "success": "success", "progress": "progress", "search": "search steps",
+          "approach": "approach steps", "collisions": "collisions", "body_turns": "body turns",
+          "camera_away": "camera away", "camera_behind": "camera behind", "blind_forward": "blind forward"}
+
+
+def phase_sweep(evaluator: Evaluator):
+    """A jitted function (params, episode_index int32[B], keys [B]) -> per-episode counts (``COUNTS``), SPL,
+    success and progress, for the evaluator's agent (its env, start and steps: ``jaxcam.evaluate``'s)."""
+    wrapped, camera, num_steps = evaluator.wrapped, evaluator.camera, evaluator.num_steps
+    world = wrapped.config.core.world
+
+    def one_episode(params, episode_index, key):
+        observation, state, camera_state, run_key = start_episode(wrapped, camera, params, episode_index, key)
+        zero = jnp.zeros((), jnp.float32)
+        counts = {name: zero for name in COUNTS}
+        record = {"spl": zero, "success": zero, "progress": zero}
+
+        def body(carry, step_key):
+            observation, state, camera_state, done, counts, record = carry
+            pose, global_map = state.env.pose, state.env.global_map
+            seen = state.env.goals_seen[state.env.goal_index]
+            relative = kinematics.relative_camera_heading(pose, world)
+            off_degrees = jnp.minimum(relative, world.heading_count - relative) * world.heading_step_degrees
+            ahead = kinematics.position_cell(
+                pose.position + world.forward_step * kinematics.heading_unit_vector(pose.body_heading, world),
+                world.cell_size, global_map.shape)
+            unknown_ahead = global_map[ahead[0], ahead[1]] == 0
+            observation, state, camera_state, _, terminated, truncated, info = agent_step(
+                wrapped, camera, params, camera.params, observation, state, camera_state, step_key)
+            live = (~done).astype(jnp.float32)
+            action = info["navigation_action"]
+            turn = (action == kinematics.TURN_LEFT) | (action == kinematics.TURN_RIGHT)
+            step = {"search": ~seen, "approach": seen, "collisions": info["collided"], "body_turns": turn,
+                    "camera_away": off_degrees > 0, "camera_behind": off_degrees > 90,
+                    "blind_forward": (action == kinematics.FORWARD) & unknown_ahead}
+            counts = {name: counts[name] + live * step[name].astype(jnp.float32) for name in COUNTS}
+            ends_now = (terminated | truncated) & ~done
+            record = {name: jnp.where(ends_now, info[name].astype(jnp.float32), value)
+                      for name, value in record.items()}
+            return (observation, state, camera_state, done | terminated | truncated, counts, record), None
+
+        carry = (observation, state, camera_state, jnp.bool_(False), counts, record)
+        carry, _ = jax.lax.scan(body, carry, jax.random.split(run_key, num_steps))
+        return carry[4] | carry[5]
+
+    return jax.jit(jax.vmap(one_episode, in_axes=(None, 0, 0)))
+
+
+def play(agent: str, scenario: ScenarioConfig, episode_set, seed: int, num_buckets: int, batch_size: int,
+         num_steps: int | None = None) -> dict:
+    """Per-episode values (``METRICS``; SPL, success and progress x 100) of one agent, in the set's episode order;
+    ``num_steps`` None: the episode's step budget."""
+    evaluator = Evaluator(agent, scenario, episode_set, num_steps=num_steps, batch_size=batch_size, progress=False,
+                          num_buckets=num_buckets)
+    sweep = phase_sweep(evaluator)
+    start = time.perf_counter()
+    values = {name: np.zeros(episode_set.num_episodes) for name in METRICS}
+    for params, set_indices in zip(evaluator.bucket_params, evaluator.bucket_episodes, strict=True):
+        for first in range(0, len(set_indices), batch_size):
+            chunk = np.asarray(set_indices[first: first + batch_size])
+            fill = batch_size - len(chunk)
+            padded = np.concatenate([chunk, np.repeat(chunk[-1:], fill)])
+            local = np.concatenate([np.arange(first, first + len(chunk)), np.repeat(first + len(chunk) - 1, fill)])
+            # The evaluation's key of each episode (``Evaluator``: fold_in(PRNGKey(seed), index in the set)).
+            keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed), int(index)) for index in padded])
+            result = jax.tree_util.tree_map(np.asarray, sweep(params, jnp.asarray(local, jnp.int32), keys))
+            for name in METRICS:
+                values[name][chunk] = result[name][: len(chunk)]
+    for name in ("spl", "success", "progress"):
+        values[name] = values[name] * 100.0
+    return {"agent": agent, "seconds": time.perf_counter() - start,
+            "per_episode": {name: value.tolist() for name, value in values.items()},
+            **{name: float(np.mean(value)) for name, value in values.items()}}
+
+
+def paired(rows: list[dict]) -> list[dict]:
+    """Each row with its change against its planner's first agent (``AGENT_change`` / ``_error``)."""
+    baselines: dict[str, dict] = {}
+    for row in rows:
+        planner = row["agent"].split("+")[0]
+        reference = baselines.setdefault(planner, row)
+        for name in METRICS:
+            if reference is row:
+                row[f"{name}_change"] = row[f"{name}_error"] = None
+                continue
+            difference = np.asarray(row["per_episode"][name]) - np.asarray(reference["per_episode"][name])
+            row[f"{name}_change"] = float(difference.mean())
+            row[f"{name}_error"] = float(difference.std(ddof=1) / math.sqrt(difference.size))
+    return rows
+
+
+def markdown(rows: list[dict], command: str, family: str, num_episodes: int, seed: int) -> str:
+    header = " | ".join(LABELS[name] for name in METRICS)
+    lines = [f"Command: `{command}`", "",
+             f"{family} test, the first {num_episodes} episodes of the shipped set, evaluation seed {seed}; the "
+             "counts are steps per episode until it ends (search: the current goal not yet seen; approach: seen, "
+             "up to its FOUND; collisions: blocked FORWARD moves; body turns: the planner's turns; camera away / "
+             "behind: the camera off the body's heading / more than 90 deg off; blind forward: FORWARD moves onto a "
+             "cell unexplored on the map). SPL, success and progress in %.", "",
+             f"| agent | {header} |", "|---|" + "---|" * len(METRICS)]
+    for row in rows:
+        lines.append(f"| {row['agent']} | " + " | ".join(f"{row[name]:.1f}" for name in METRICS) + " |")
+    lines += ["", "Change against the first agent of the same planner, per episode, +- its paired standard error:",
+              "", f"| agent | {header} |", "|---|" + "---|" * len(METRICS)]
+    for row in rows:
+        if row["spl_change"] is None:
+            continue
+        lines.append(f"| {row['agent']} | " + " | ".join(
+            f"{row[f'{name}_change']:+.1f} +- {row[f'{name}_error']:.1f}" for name in METRICS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--agents", nargs="+",
+                        default=["fbe+fixed", "fbe+heuristic", "fbe+spin", "occant+fixed", "occant+heuristic"])
+    parser.add_argument("--family", default="houseexpo")
+    parser.add_argument("--num-episodes", type=int, default=200)
+    parser.add_argument("--num-goals", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--num-buckets", type=int, default=3)
+    parser.add_argument("--batch-size", type=int, default=100)
+    parser.add_argument("--num-steps", type=int, default=None, help="steps per episode (default: its budget)")
+    parser.add_argument("--out", required=True, help="writes OUT.md and OUT.json")
+    arguments = parser.parse_args(argv)
+    if arguments.num_episodes < 2:
+        print("error: --num-episodes must be at least 2 (the paired standard error)", file=sys.stderr)
+        return 2
+    command = "python -m experiments.camera_phases " + " ".join(sys.argv[1:] if argv is None else argv)
+    scenario = ScenarioConfig(family=arguments.family, split="test", num_goals=arguments.num_goals)
+    episode_set = episode_set_for(arguments.family, "test", arguments.num_goals)
+    episode_set = subset(episode_set, min(arguments.num_episodes, episode_set.num_episodes))
+    out = Path(arguments.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for agent in arguments.agents:
+        rows.append(play(agent, scenario, episode_set, arguments.seed, arguments.num_buckets, arguments.batch_size,
+                         arguments.num_steps))
+        row = rows[-1]
+        print(f"{agent}: SPL {row['spl']:.1f} success {row['success']:.1f} search {row['search']:.0f} approach "
+              f"{row['approach']:.0f} collisions {row['collisions']:.1f} ({row['seconds']:.0f} s)", flush=True)
+        paired(rows)  # written as it goes
+        out.with_suffix(".md").write_text(markdown(rows, command, arguments.family, episode_set.num_episodes,
+                                                   arguments.seed))
+        out.with_suffix(".json").write_text(json.dumps(rows, indent=1))
+    print(f"written to {out.with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
