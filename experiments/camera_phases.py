@@ -10,8 +10,17 @@ This plays rule agents on the same test episodes and counts, per episode, until 
 - ``body turns``: the planner's TURN_LEFT / TURN_RIGHT;
 - ``camera away``: steps with the camera off the body's heading; ``camera behind``: more than 90 deg off it;
 - ``blind forward``: FORWARD moves whose target (``forward_step`` ahead of the body) was unexplored on the map;
+- ``returns``: steps that end on ground the agent left more than ``RETURN_AFTER_STEPS`` steps before (squares of
+  ``RETURN_SQUARE_METRES`` a side): backtracking, what a planner whose goal moves pays;
+- ``path bends`` / ``goal switches``: steps on which the frontier field the agent follows turns its path by more than
+  one heading step / more than 90 deg (the direction from the agent to ``geodesic.descent_target`` on the field
+  before the step against after it, both fields planned to frontiers): the way to the exploration goal changed /
+  the goal moved (the exact planner at stride 1, the rule agents' default; 0 for another planner);
+- ``field lost``: steps that start with the agent's cell outside the followed field (+inf there: the field does
+  not reach it, e.g. from a cell the built map's inflation covers), where the controller steps back onto the field
+  or turns in place (``geodesic.navigation_action``; the same planners);
 
-with SPL and success, and each agent's change against the first agent of its planner on the same episodes
+with SPL, success and progress, and each agent's change against the first agent of its planner on the same episodes
 (``--agents`` in order: the first ``PLANNER+...`` is that planner's baseline), +- the paired standard error.
 
 Command (2 CPU cores, 3 buckets: about 2-4 minutes an agent)::
@@ -32,16 +41,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcam import kinematics
+from jaxcam import geodesic, kinematics
+from jaxcam.agents.planners import NO_GOAL, PlannerState
 from jaxcam.episodes import subset
 from jaxcam.evaluate import Evaluator, agent_step, episode_set_for, start_episode
 from jaxcam.scenario import ScenarioConfig
 
-COUNTS = ("search", "approach", "collisions", "body_turns", "camera_away", "camera_behind", "blind_forward")
+COUNTS = ("search", "approach", "collisions", "body_turns", "camera_away", "camera_behind", "blind_forward", "returns",
+          "path_bends", "goal_switches", "field_lost")
 METRICS = ("spl", "success", "progress") + COUNTS
 LABELS = {"spl": "SPL", "success": "success", "progress": "progress", "search": "search steps",
           "approach": "approach steps", "collisions": "collisions", "body_turns": "body turns",
-          "camera_away": "camera away", "camera_behind": "camera behind", "blind_forward": "blind forward"}
+          "camera_away": "camera away", "camera_behind": "camera behind", "blind_forward": "blind forward",
+          "returns": "returns", "path_bends": "path bends", "goal_switches": "goal switches",
+          "field_lost": "field lost"}
+# A step "returns" when it ends in a square of this side last occupied more than this many steps before.
+RETURN_SQUARE_METRES = 0.5
+RETURN_AFTER_STEPS = 10
 
 
 def phase_sweep(evaluator: Evaluator):
@@ -49,15 +65,43 @@ def phase_sweep(evaluator: Evaluator):
     success and progress, for the evaluator's agent (its env, start and steps: ``jaxcam.evaluate``'s)."""
     wrapped, camera, num_steps = evaluator.wrapped, evaluator.camera, evaluator.num_steps
     world = wrapped.config.core.world
+    square_cells = max(1, round(RETURN_SQUARE_METRES / world.cell_size))
+    lookahead = wrapped.config.core.planner.lookahead_cells
+    bend_cosine = math.cos(math.radians(world.heading_step_degrees))
+
+    def path_direction(planner, position):
+        """Unit (x, y) vector from ``position`` toward the descent target of the followed field (0 if none)."""
+        cell = kinematics.position_cell(position, world.cell_size, planner.following.shape)
+        delta = geodesic.descent_target(planner.following, cell, lookahead, world.cell_size) - position
+        return delta / jnp.maximum(jnp.linalg.norm(delta), 1e-6)
+
+    def path_turn_cosine(before, after, position):
+        """The cosine of the turn of the path from ``position`` between the followed frontier fields before and
+        after a step (1: no turn; also for a goal field, or another planner's state)."""
+        if not isinstance(before, PlannerState) or before.following.shape != before.visited.shape:
+            return jnp.float32(1.0)
+        frontiers = (before.following_goal == NO_GOAL) & (after.following_goal == NO_GOAL)
+        cosine = jnp.dot(path_direction(before, position), path_direction(after, position))
+        return jnp.where(frontiers, cosine, 1.0)
+
+    def field_lost(planner, position):
+        """The followed field is +inf at the agent's cell (False for another planner's state)."""
+        if not isinstance(planner, PlannerState) or planner.following.shape != planner.visited.shape:
+            return jnp.bool_(False)
+        cell = kinematics.position_cell(position, world.cell_size, planner.following.shape)
+        return ~jnp.isfinite(planner.following[cell[0], cell[1]])
 
     def one_episode(params, episode_index, key):
         observation, state, camera_state, run_key = start_episode(wrapped, camera, params, episode_index, key)
         zero = jnp.zeros((), jnp.float32)
         counts = {name: zero for name in COUNTS}
         record = {"spl": zero, "success": zero, "progress": zero}
+        rows, cols = state.env.global_map.shape
+        # The step each square was last occupied (-inf: never), on squares of square_cells map cells.
+        last_here = jnp.full((-(-rows // square_cells), -(-cols // square_cells)), -jnp.inf, jnp.float32)
 
         def body(carry, step_key):
-            observation, state, camera_state, done, counts, record = carry
+            observation, state, camera_state, done, counts, record, last_here, step_number = carry
             pose, global_map = state.env.pose, state.env.global_map
             seen = state.env.goals_seen[state.env.goal_index]
             relative = kinematics.relative_camera_heading(pose, world)
@@ -66,21 +110,34 @@ def phase_sweep(evaluator: Evaluator):
                 pose.position + world.forward_step * kinematics.heading_unit_vector(pose.body_heading, world),
                 world.cell_size, global_map.shape)
             unknown_ahead = global_map[ahead[0], ahead[1]] == 0
+            planner_before = state.planner
+            lost = field_lost(planner_before, pose.position)
             observation, state, camera_state, _, terminated, truncated, info = agent_step(
                 wrapped, camera, params, camera.params, observation, state, camera_state, step_key)
+            cosine = path_turn_cosine(planner_before, state.planner, state.env.pose.position)
             live = (~done).astype(jnp.float32)
             action = info["navigation_action"]
             turn = (action == kinematics.TURN_LEFT) | (action == kinematics.TURN_RIGHT)
+            cell = kinematics.position_cell(state.env.pose.position, world.cell_size, global_map.shape)
+            square = cell // square_cells
+            previous = last_here[square[0], square[1]]
+            returned = jnp.isfinite(previous) & (step_number - previous > RETURN_AFTER_STEPS)
+            last_here = last_here.at[square[0], square[1]].set(step_number)
             step = {"search": ~seen, "approach": seen, "collisions": info["collided"], "body_turns": turn,
                     "camera_away": off_degrees > 0, "camera_behind": off_degrees > 90,
-                    "blind_forward": (action == kinematics.FORWARD) & unknown_ahead}
+                    "blind_forward": (action == kinematics.FORWARD) & unknown_ahead,
+                    "returns": returned, "path_bends": cosine < bend_cosine, "goal_switches": cosine < 0.0,
+                    "field_lost": lost}
             counts = {name: counts[name] + live * step[name].astype(jnp.float32) for name in COUNTS}
             ends_now = (terminated | truncated) & ~done
             record = {name: jnp.where(ends_now, info[name].astype(jnp.float32), value)
                       for name, value in record.items()}
-            return (observation, state, camera_state, done | terminated | truncated, counts, record), None
+            return (observation, state, camera_state, done | terminated | truncated, counts, record, last_here,
+                    step_number + 1), None
 
-        carry = (observation, state, camera_state, jnp.bool_(False), counts, record)
+        start_cell = kinematics.position_cell(state.env.pose.position, world.cell_size, (rows, cols)) // square_cells
+        last_here = last_here.at[start_cell[0], start_cell[1]].set(0.0)
+        carry = (observation, state, camera_state, jnp.bool_(False), counts, record, last_here, jnp.float32(1))
         carry, _ = jax.lax.scan(body, carry, jax.random.split(run_key, num_steps))
         return carry[4] | carry[5]
 
@@ -137,7 +194,10 @@ def markdown(rows: list[dict], command: str, family: str, num_episodes: int, see
              "counts are steps per episode until it ends (search: the current goal not yet seen; approach: seen, "
              "up to its FOUND; collisions: blocked FORWARD moves; body turns: the planner's turns; camera away / "
              "behind: the camera off the body's heading / more than 90 deg off; blind forward: FORWARD moves onto a "
-             "cell unexplored on the map). SPL, success and progress in %.", "",
+             f"cell unexplored on the map; returns: steps ending on ground left more than {RETURN_AFTER_STEPS} steps "
+             f"before, in squares of {RETURN_SQUARE_METRES} m; path bends / goal switches: steps on which the followed "
+             "frontier field turned the agent's path by more than one heading step / 90 deg; field lost: steps "
+             "starting off the followed field). SPL, success and progress in %.", "",
              f"| agent | {header} |", "|---|" + "---|" * len(METRICS)]
     for row in rows:
         lines.append(f"| {row['agent']} | " + " | ".join(f"{row[name]:.1f}" for name in METRICS) + " |")

@@ -356,4 +356,5 @@ def test_camera_phases_split_the_evaluated_episodes_steps_into_search_and_approa
     success = np.asarray(row["per_episode"]["success"]) > 0
     assert np.all((steps > 0) & (steps <= 500)) and np.all(steps[success] < 500)  # the budget: 500 steps
     assert 0 < row["camera_away"] < steps.mean() and row["spl_change"] is None
+    assert 0 < row["goal_switches"] < steps.mean()  # the exact planner's frontier fields are read
     assert "| fbe+heuristic |" in out.with_suffix(".md").read_text()
