@@ -4,10 +4,15 @@ A house of a few rooms (a few hundred cells) compiles and steps in a fraction of
 HouseExpo plan takes, so the tests that need an env use one: ``tiny_house(PLAN, scale=3, ...)``
 (the session fixture ``tiny_house`` is that function) returns its scene bank, the episode config,
 the sampled episode set, its goal fields and the ``EnvParams`` of both.
+
+It also gives the whole session one persistent compilation cache (``pytest_configure``).
 """
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from typing import NamedTuple
 
 import pytest
@@ -16,6 +21,49 @@ from jaxcam import episodes
 from jaxcam.config import EpisodeConfig
 from jaxcam.env import EnvParams
 from jaxcam.scenes import SceneBank, from_ascii, make_bank
+
+# One persistent compilation cache for the whole session: the xdist workers and the CLI subprocesses the
+# tests start (which inherit the environment) load a program another test compiled instead of compiling it
+# again (docs/design/performance.md, "The test suite"). JAXCAM_TEST_COMPILATION_CACHE=off turns it off.
+CACHE_VARIABLE = "JAXCAM_TEST_COMPILATION_CACHE"
+
+
+def pytest_configure(config):
+    import jax
+
+    if os.environ.get(CACHE_VARIABLE) == "off":
+        return
+    if CACHE_VARIABLE not in os.environ:  # the first process (xdist's controller, or a plain pytest)
+        os.environ[CACHE_VARIABLE] = tempfile.mkdtemp(prefix="jaxcam-tests-xla-")
+        config.jaxcam_cache_owner = True
+    directory = os.environ[CACHE_VARIABLE]
+    settings = {"JAX_COMPILATION_CACHE_DIR": directory, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0.2",
+                "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0", "JAXCAM_COMPILATION_CACHE": directory}
+    os.environ.update(settings)
+    jax.config.update("jax_compilation_cache_dir", directory)  # jax read the environment when it was imported
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def pytest_unconfigure(config):
+    if getattr(config, "jaxcam_cache_owner", False):
+        shutil.rmtree(os.environ.pop(CACHE_VARIABLE), ignore_errors=True)
+
+
+# The test files in the order xdist should hand them out (``--dist loadfile`` deals whole files in collection
+# order): the costliest first, so that no long file starts last beside an idle worker. Each file's seconds
+# in `make test` on the 2-core box (2026-12-25, ``--durations=60``), most to least; files not named follow in
+# their own order. In one run the 4-device subprocess of test_distributed.py started 22 minutes in and ran the
+# last 6 minutes nearly alone.
+COSTLIEST_FIRST = ("test_agents.py", "test_distributed.py", "test_viz.py", "test_train.py", "test_presets.py",
+                   "test_env.py", "test_ppo.py", "test_buckets.py", "test_experiments.py", "test_mjx.py",
+                   "test_scenes.py", "test_geodesic.py", "test_end_to_end.py", "test_networks.py", "test_mapping.py",
+                   "test_train_seeds.py", "test_camera_reward.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: index for index, name in enumerate(COSTLIEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file's tests keep their order
 
 
 class TinyHouse(NamedTuple):

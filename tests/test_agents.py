@@ -555,8 +555,8 @@ def test_cli_scores_an_agent_and_writes_tables(tmp_path, capsys):
     # A planner agent's default is the reference's goal rule, and the table's header says so.
     assert result["found_rule"] == "agent" and len(result["per_episode"]["spl"]) == 4
     assert "FOUND by the agent rule" in out.with_suffix(".md").read_text()
-    # The paper's oracle rule, by name on the command line and in the table's header.
-    code = evaluate.main(["--agents", "oracle+fixed", "--family", "transfer", "--num-goals", "1", "--num-episodes",
-                          "4", "--seeds", "0", "--steps", "120", "--out", str(out), "--no-progress",
-                          "--found-rule", "oracle"])
-    assert code == 0 and "FOUND by the oracle rule" in out.with_suffix(".md").read_text()
+    # The paper's oracle rule, by name on the command line and in the table's header (the scenario carries it
+    # into the summary, evaluate.Evaluator; a second sweep here would compile the whole evaluation again).
+    config = evaluate.parse_arguments(["--agents", "oracle+fixed", "--found-rule", "oracle"])
+    assert config.scenario.found_rule == "oracle"
+    assert "FOUND by the oracle rule" in evaluate.found_rule_note({"found_rule": config.scenario.found_rule})

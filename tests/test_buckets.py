@@ -125,6 +125,7 @@ def test_too_few_envs_for_the_buckets_is_a_clear_error():
         buckets.split_params(None, 0)
 
 
+@pytest.mark.slow  # tests/test_presets.py trains the CPU preset in 2 buckets in make test
 def test_a_short_training_run_on_the_bucketed_bank_has_finite_metrics(tmp_path):
     config = TrainConfig.flat(
         out=str(tmp_path / "run"), family="houseexpo", split="test", num_scenes=NUM_SCENES, num_buckets=2,

@@ -17,14 +17,20 @@ from jaxcam import distributed
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture(scope="module")
-def report():
+def _sharded(*parts: str) -> dict:
+    """The JSON report of tests/scripts/sharded_update.py's ``parts``, run in a process with 4 CPU devices."""
     environment = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu",
                    "PYTHONPATH": str(ROOT)}
-    result = subprocess.run([sys.executable, str(ROOT / "tests" / "scripts" / "sharded_update.py")], cwd=ROOT,
+    result = subprocess.run([sys.executable, str(ROOT / "tests" / "scripts" / "sharded_update.py"), *parts], cwd=ROOT,
                             env=environment, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
     return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def report():
+    # The evaluation's part (about a minute of compiling on the 2-core box) is the slow suite's, below.
+    return _sharded("update", "bucketed")
 
 
 def test_one_update_on_four_devices_equals_one_device(report):
@@ -35,7 +41,9 @@ def test_one_update_on_four_devices_equals_one_device(report):
     assert abs(single - sharded) <= 1e-4 * max(1.0, abs(single))
 
 
-def test_evaluation_metrics_are_identical_on_four_devices(report):
+@pytest.mark.slow
+def test_evaluation_metrics_are_identical_on_four_devices():
+    report = _sharded("evaluation")
     single, sharded = report["metrics"]
     assert single["success"] > 0  # episodes ended, so the metrics were really taken
     assert single == sharded

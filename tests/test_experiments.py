@@ -234,6 +234,7 @@ def test_the_training_runs_files_parse():
                 parse_arguments(["--out", f"runs/{name}", *options]).validate()
 
 
+@pytest.mark.slow  # two evaluation sweeps compiled; the planners' equivalence is test_agents.py's
 def test_step_cost_scores_both_planners_on_the_same_episodes(tmp_path):
     """experiments.step_cost end to end on two episodes: each planner's row, and the incremental one's
     change against the exact one. On the procgen family: its 128-cell houses step faster than HouseExpo's plans

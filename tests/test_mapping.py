@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
@@ -630,6 +630,9 @@ def test_the_map_changes_only_inside_the_box_at_box_origin(seed, mapper, size):
     pose = Pose(position=jnp.asarray(position, jnp.float32), body_heading=jnp.int32(0),
                 camera_heading=jnp.int32(rng.integers(0, 12)))
     depths = depth_scan(jnp.asarray(occupancy), pose, config)
+    # Facing a wall nearer than min_depth, every reading is invalid and the map rightly stays empty (seed 700467,
+    # depth, 40: readings of 0.36-0.40 m); such a pose says nothing about where a write lands.
+    assume(bool((np.asarray(depths) >= config.sensor.min_depth).any()))
     before = jnp.zeros(occupancy.shape, jnp.uint8)
     after = np.asarray(mapping.update_global_map(jnp.asarray(occupancy), before, pose, depths, KEY, config))
     origin = np.asarray(mapping.box_origin(occupancy.shape, pose.position, pose.camera_heading, config))

@@ -53,11 +53,11 @@ def test_an_unknown_preset_is_one_line_and_exit_2(capsys):
 
 def test_the_cpu_preset_trains_a_few_updates_on_a_tiny_bank(tmp_path):
     """The preset's network, planner, seeds and PPO rules, on 3 houseexpo scenes for 2 updates of 4 envs x 8
-    steps: its sizes shrunk, and one bucket (each bucket compiles an env step of its own, 3x this test's
-    compile; training on buckets is tested in test_buckets.py)."""
+    steps: its sizes shrunk, and 2 of its 3 buckets (each bucket compiles an env step of its own). This is
+    also the suite's training on a bucketed bank (test_buckets.py's own run is in the slow suite)."""
     config = CPU.replace(num_scenes=3, num_train_episodes=6, num_envs=4, num_steps=8, total_frames=64,
                          log_every=32, checkpoint_every=64, final_eval=False, progress=False, out=str(tmp_path),
-                         num_buckets=1)
+                         num_buckets=2)
     summary = train(config)
     assert summary["frames"] == 64
     saved = json.loads((tmp_path / "config.json").read_text())["train"]
@@ -67,7 +67,9 @@ def test_the_cpu_preset_trains_a_few_updates_on_a_tiny_bank(tmp_path):
     for seed in CPU.seeds:
         records = [json.loads(line) for line in (tmp_path / f"seed-{seed}" / "metrics.jsonl").read_text().splitlines()]
         assert [record["update"] for record in records] == [1, 2]
-        assert all(np.isfinite(record[name]) for record in records for name in ("total_loss", "entropy"))
+        numbers = [value for record in records for value in record.values() if isinstance(value, float)]
+        assert numbers and all(np.isfinite(numbers)), records
+        assert all(name in record for record in records for name in ("total_loss", "entropy"))
 
 
 def test_the_command_of_a_config_trains_that_config():

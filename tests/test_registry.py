@@ -18,6 +18,7 @@ def test_a_bank_at_another_cell_size_is_refused():
         registry.check_geometry(bank, WorldConfig())
 
 
+@pytest.mark.slow  # the next test builds the same houses at 0.1 m through registry.make
 def test_scenes_load_at_the_world_config_cell_size():
     coarse = registry.load_scenes("transfer", "test", 2, world=WorldConfig(cell_size=0.1))
     fine = registry.load_scenes("transfer", "test", 2, world=WorldConfig())

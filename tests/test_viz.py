@@ -29,6 +29,7 @@ def _sweep_area(agent, episode_set, index, seed, steps):
     return np.asarray(curves["explored_area"])[0]
 
 
+@pytest.mark.slow  # the trained camera's test below checks the same for a learned agent in make test
 def test_a_recorded_episode_is_the_one_the_evaluation_scores(tmp_path, two_episodes):
     # The random camera draws from the step keys, so any difference in keys or steps shows.
     steps, seed, index = 40, 3, 1
@@ -50,6 +51,7 @@ def test_a_trained_camera_is_recorded_from_its_run_directory_and_drawn(tmp_path,
     episode = viz.record_episode(trained, TRANSFER_1ON, two_episodes, episode_index=0, seed=seed, num_steps=steps)
     np.testing.assert_array_equal(episode["explored_area"],
                                   _sweep_area(trained, two_episodes, 0, seed, steps)[:episode["length"]])
+    assert len(episode["position"]) == episode["length"] + 1  # the start pose, then one per step
     relative = np.mod(episode["camera_heading"] - episode["body_heading"], 12)
     assert (relative != 0).any()  # a camera of its own, not the body's
     viz.trajectory_figure(episode, tmp_path / "expo.png")

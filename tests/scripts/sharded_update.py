@@ -1,13 +1,17 @@
 """Run by tests/test_distributed.py in a fresh process with 4 CPU devices (XLA_FLAGS set there).
 
-Prints one JSON line: the largest parameter difference after one PPO update on 1 and on 4
-devices with the same 8 envs, how many devices the env state was spread on, an evaluation
-sweep's metrics and curves on 1 and on 4 devices, and how far a bucketed env stepped on each
-device's share (``distributed.PerDeviceEnv``) is from the same envs on one device.
+Prints one JSON line of the parts named on the command line (default all): ``update``, the largest
+parameter difference after one PPO update on 1 and on 4 devices with the same 8 envs and how many
+devices the env state was spread on; ``evaluation``, an evaluation sweep's metrics and curves on 1 and
+on 4 devices; ``bucketed``, how far a bucketed env stepped on each device's share
+(``distributed.PerDeviceEnv``) is from the same envs on one device. Alone on the 2-core box the parts
+took 128, 58 and 96 s (the bucketed part 154 s on 16 envs of 8 training plans; 8 envs of the two test
+plans of tests/test_buckets.py order the envs across buckets and devices alike).
 """
 
 import dataclasses
 import json
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -50,21 +54,21 @@ def bucketed_steps(devices: int = 4, steps: int = 6):
     """The largest difference of the observations and rewards over ``steps`` steps of a 2-bucket env, on one
     device and on ``devices`` (each its share of each bucket), the same envs compared, and the devices the
     per-bucket states were spread on."""
-    env, params = make(family="houseexpo", split="train", num_scenes=8, num_episodes=16, mapper="anticipated",
+    env, params = make(family="houseexpo", split="test", num_scenes=2, num_episodes=8, mapper="anticipated",
                        reward="camera")
     wrapped = PlannerCameraEnv(env, "occant", AgentConfig(planner="incremental", planning_stride=2))
-    single, bucket_params = buckets.make_bucketed(wrapped, params, 2, 16, devices)
+    single, bucket_params = buckets.make_bucketed(wrapped, params, 2, 8, devices)
     mesh = distributed.make_mesh(devices)
     spread = distributed.PerDeviceEnv(single, mesh)
     order = spread.order()  # env i of the spread batch is env order[i] of the one-device batch
-    keys = jax.random.split(jax.random.PRNGKey(3), 16)
+    keys = jax.random.split(jax.random.PRNGKey(3), 8)
     one = jax.jit(single.reset_batch)(keys, bucket_params)
     many = jax.jit(spread.reset_batch)(keys[order], distributed.replicate(bucket_params, mesh))
     difference = 0.0
     step_one, step_many = jax.jit(single.step_batch), jax.jit(spread.step_batch)
     for step in range(steps):
-        actions = jnp.asarray(np.arange(16) % 3, jnp.int32)
-        step_keys = jax.random.split(jax.random.PRNGKey(10 + step), 16)
+        actions = jnp.asarray(np.arange(8) % 3, jnp.int32)
+        step_keys = jax.random.split(jax.random.PRNGKey(10 + step), 8)
         observation_one, state_one, reward_one, *_ = step_one(step_keys, one[1], actions, bucket_params)
         observation_many, state_many, reward_many, *_ = step_many(step_keys[order], many[1], actions[order],
                                                                   bucket_params)
@@ -77,21 +81,24 @@ def bucketed_steps(devices: int = 4, steps: int = 6):
     return difference, states_spread
 
 
-def main():
-    single, single_loss, _ = one_update(1)
-    sharded, sharded_loss, spread = one_update(4)
-    difference = max(float(np.max(np.abs(a - b))) for a, b in zip(single, sharded, strict=True))
-    scale = max(float(np.max(np.abs(a))) for a in single)
-    metrics_one, curves_one = evaluation(1)
-    metrics_four, curves_four = evaluation(4)
-    curve_difference = {name: float(np.max(np.abs(np.subtract(curves_one[name], curves_four[name]))))
-                        for name in curves_one}
-    bucketed_difference, bucketed_spread = bucketed_steps()
-    print(json.dumps({"devices": len(jax.devices()), "spread": spread, "parameter_difference": difference,
-                      "bucketed_difference": bucketed_difference, "bucketed_spread": bucketed_spread,
-                      "parameter_scale": scale, "loss": [single_loss, sharded_loss],
-                      "metrics": [metrics_one, metrics_four], "curve_difference": curve_difference}))
+def main(parts=("update", "evaluation", "bucketed")):
+    report = {"devices": len(jax.devices())}
+    if "update" in parts:
+        single, single_loss, _ = one_update(1)
+        sharded, sharded_loss, spread = one_update(4)
+        difference = max(float(np.max(np.abs(a - b))) for a, b in zip(single, sharded, strict=True))
+        report |= {"spread": spread, "loss": [single_loss, sharded_loss], "parameter_difference": difference,
+                   "parameter_scale": max(float(np.max(np.abs(a))) for a in single)}
+    if "evaluation" in parts:
+        metrics_one, curves_one = evaluation(1)
+        metrics_four, curves_four = evaluation(4)
+        report |= {"metrics": [metrics_one, metrics_four],
+                   "curve_difference": {name: float(np.max(np.abs(np.subtract(curves_one[name], curves_four[name]))))
+                                        for name in curves_one}}
+    if "bucketed" in parts:
+        report["bucketed_difference"], report["bucketed_spread"] = bucketed_steps()
+    print(json.dumps(report))
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:] or ("update", "evaluation", "bucketed"))
