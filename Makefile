@@ -9,15 +9,17 @@ setup:
 	$(PYTHON) -m pip install -e ".[test,viz]"
 
 # Two or more workers (one per core, at most 4), each test file on one worker so that module
-# fixtures (a trained run, a 4-device subprocess) are built once; compilation is single-threaded,
+# fixtures (a trained run, a 4-device subprocess) are built once, dealt in the order tests/conftest.py
+# gives them (the costliest first; xdist would otherwise deal the files with the most tests first,
+# which left the 4-device subprocess to the end); compilation is single-threaded,
 # so on CI's 2 cores this takes about half the time of a plain `pytest`. `make test` (CI's) runs every
 # test but those marked slow: the longer trainings and the redundant cases of the costliest
 # equivalence checks, which `make test-all` adds (docs/design/performance.md, "The test suite").
 test:
-	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile -m "not slow"
+	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile --no-loadscope-reorder -m "not slow"
 
 test-all:
-	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile
+	$(PYTHON) -m pytest -n auto --maxprocesses 4 --dist loadfile --no-loadscope-reorder
 
 lint:
 	$(PYTHON) -m ruff check jaxcam tests benchmarks experiments
