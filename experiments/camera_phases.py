@@ -69,6 +69,10 @@ def phase_sweep(evaluator: Evaluator):
     lookahead = wrapped.config.core.planner.lookahead_cells
     bend_cosine = math.cos(math.radians(world.heading_step_degrees))
 
+    def follows_full_field(planner) -> bool:
+        """The exact planner at stride 1: its followed field is on the map's own cells (static, at trace time)."""
+        return isinstance(planner, PlannerState) and planner.following.shape == planner.visited.shape
+
     def path_direction(planner, position):
         """Unit (x, y) vector from ``position`` toward the descent target of the followed field (0 if none)."""
         cell = kinematics.position_cell(position, world.cell_size, planner.following.shape)
@@ -78,7 +82,7 @@ def phase_sweep(evaluator: Evaluator):
     def path_turn_cosine(before, after, position):
         """The cosine of the turn of the path from ``position`` between the followed frontier fields before and
         after a step (1: no turn; also for a goal field, or another planner's state)."""
-        if not isinstance(before, PlannerState) or before.following.shape != before.visited.shape:
+        if not follows_full_field(before):
             return jnp.float32(1.0)
         frontiers = (before.following_goal == NO_GOAL) & (after.following_goal == NO_GOAL)
         cosine = jnp.dot(path_direction(before, position), path_direction(after, position))
@@ -86,7 +90,7 @@ def phase_sweep(evaluator: Evaluator):
 
     def field_lost(planner, position):
         """The followed field is +inf at the agent's cell (False for another planner's state)."""
-        if not isinstance(planner, PlannerState) or planner.following.shape != planner.visited.shape:
+        if not follows_full_field(planner):
             return jnp.bool_(False)
         cell = kinematics.position_cell(position, world.cell_size, planner.following.shape)
         return ~jnp.isfinite(planner.following[cell[0], cell[1]])

@@ -31,6 +31,8 @@ CACHE_VARIABLE = "JAXCAM_TEST_COMPILATION_CACHE"
 def pytest_configure(config):
     import jax
 
+    from jaxcam import compilation_cache
+
     if os.environ.get(CACHE_VARIABLE) == "off":
         return
     if CACHE_VARIABLE not in os.environ:  # the first process (xdist's controller, or a plain pytest)
@@ -39,10 +41,10 @@ def pytest_configure(config):
     directory = os.environ[CACHE_VARIABLE]
     settings = {"JAX_COMPILATION_CACHE_DIR": directory, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0.2",
                 "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0", "JAXCAM_COMPILATION_CACHE": directory}
-    os.environ.update(settings)
-    jax.config.update("jax_compilation_cache_dir", directory)  # jax read the environment when it was imported
+    os.environ.update(settings)  # for the subprocesses; this process's jax read the environment when imported
+    compilation_cache.enable(directory)
+    # Smaller programs than the CLIs keep (compilation_cache.MIN_COMPILE_SECONDS): the tests compile many.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 def pytest_unconfigure(config):

@@ -81,7 +81,10 @@ def bucketed_steps(devices: int = 4, steps: int = 6):
     return difference, states_spread
 
 
-def main(parts=("update", "evaluation", "bucketed")):
+PARTS = ("update", "evaluation", "bucketed")
+
+
+def main(parts=PARTS):
     report = {"devices": len(jax.devices())}
     if "update" in parts:
         single, single_loss, _ = one_update(1)
@@ -101,4 +104,4 @@ def main(parts=("update", "evaluation", "bucketed")):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or ("update", "evaluation", "bucketed"))
+    main(sys.argv[1:] or PARTS)
