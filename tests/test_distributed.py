@@ -19,8 +19,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def _sharded(*parts: str) -> dict:
     """The JSON report of tests/scripts/sharded_update.py's ``parts``, run in a process with 4 CPU devices."""
-    environment = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu",
-                   "PYTHONPATH": str(ROOT)}
+    # LLVM's optimisation level 0: the process compiles far more than it runs (8 envs x 8 steps), and its programs
+    # compiled 1.4x faster (208 -> 145 s alone on the 2-core box; performance.md, "The test suite"). The whole
+    # suite at level 0 was slower: the tests that run long paid more than the compiles saved.
+    environment = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT),
+                   "XLA_FLAGS": "--xla_force_host_platform_device_count=4 --xla_backend_optimization_level=0"}
     result = subprocess.run([sys.executable, str(ROOT / "tests" / "scripts" / "sharded_update.py"), *parts], cwd=ROOT,
                             env=environment, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]

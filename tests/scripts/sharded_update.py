@@ -6,7 +6,9 @@ devices the env state was spread on; ``evaluation``, an evaluation sweep's metri
 on 4 devices; ``bucketed``, how far a bucketed env stepped on each device's share
 (``distributed.PerDeviceEnv``) is from the same envs on one device. Alone on the 2-core box the parts
 took 128, 58 and 96 s (the bucketed part 154 s on 16 envs of 8 training plans; 8 envs of the two test
-plans of tests/test_buckets.py order the envs across buckets and devices alike).
+plans of tests/test_buckets.py order the envs across buckets and devices alike). The update and bucketed parts
+together: 270 s, 180 s with LLVM's optimisation level 0 and the 4-device update started from the 1-device
+initial state (tests/test_distributed.py sets both).
 """
 
 import dataclasses
@@ -31,14 +33,20 @@ CONFIG = TrainConfig.flat(family="procgen", split="train", num_scenes=4, num_tra
                           map_features=32, progress=False)
 
 
-def one_update(devices: int):
+def one_update(devices: int, initial=None):
+    """The parameters and loss after one update on ``devices`` from ``initial`` (the one-device setup's initial
+    runner state when None), the state it starts from, and how many devices the env state was spread on. The
+    4-device update starts from the 1-device initial state, spread by ``place``: it is the update that is
+    compared, and compiling the initial state again on 4 devices cost 10-13 s."""
     config = dataclasses.replace(CONFIG, devices=devices)
     setup = build(config)
-    state = place(setup, initial_runner_state(setup, config))  # seed axis first, the envs split along the second
+    if initial is None:
+        initial = initial_runner_state(build(dataclasses.replace(CONFIG, devices=1)), CONFIG)
+    state = place(setup, initial)  # seed axis first, the envs split along the second
     state, metrics = setup.run_chunk(state, 1)
     spread = len(jax.tree_util.tree_leaves(state.env_state)[0].sharding.device_set)
     parameters = [np.asarray(leaf) for leaf in jax.tree_util.tree_leaves(state.params)]
-    return parameters, float(metrics["total_loss"][0, 0]), spread
+    return parameters, float(metrics["total_loss"][0, 0]), spread, initial
 
 
 def evaluation(devices: int):
@@ -87,8 +95,8 @@ PARTS = ("update", "evaluation", "bucketed")
 def main(parts=PARTS):
     report = {"devices": len(jax.devices())}
     if "update" in parts:
-        single, single_loss, _ = one_update(1)
-        sharded, sharded_loss, spread = one_update(4)
+        single, single_loss, _, initial = one_update(1)
+        sharded, sharded_loss, spread, _ = one_update(4, initial)
         difference = max(float(np.max(np.abs(a - b))) for a, b in zip(single, sharded, strict=True))
         report |= {"spread": spread, "loss": [single_loss, sharded_loss], "parameter_difference": difference,
                    "parameter_scale": max(float(np.max(np.abs(a))) for a in single)}
