@@ -26,6 +26,9 @@ with SPL, success and progress, and each agent's change against the first agent 
 Command (2 CPU cores, 3 buckets: about 2-4 minutes an agent)::
 
     python -m experiments.camera_phases --out experiments/results/camera_phases_houseexpo
+
+A trained camera plays beside the rule ones from its run directory (``--runs runs/expo-fbe-3seeds/seed-0 ...``),
+compared with the first rule agent of its planner.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxcam import geodesic, kinematics
+from jaxcam.agents import load_agent
 from jaxcam.agents.planners import NO_GOAL, PlannerState
 from jaxcam.episodes import subset
 from jaxcam.evaluate import Evaluator, agent_step, episode_set_for, start_episode
@@ -148,10 +152,11 @@ def phase_sweep(evaluator: Evaluator):
     return jax.jit(jax.vmap(one_episode, in_axes=(None, 0, 0)))
 
 
-def play(agent: str, scenario: ScenarioConfig, episode_set, seed: int, num_buckets: int, batch_size: int,
+def play(agent, scenario: ScenarioConfig, episode_set, seed: int, num_buckets: int, batch_size: int,
          num_steps: int | None = None) -> dict:
-    """Per-episode values (``METRICS``; SPL, success and progress x 100) of one agent, in the set's episode order;
-    ``num_steps`` None: the episode's step budget."""
+    """Per-episode values (``METRICS``; SPL, success and progress x 100) of one agent (a rule agent's name, or a
+    trained ``AgentPolicy`` of ``load_agent``), in the set's episode order; ``num_steps`` None: the episode's step
+    budget."""
     evaluator = Evaluator(agent, scenario, episode_set, num_steps=num_steps, batch_size=batch_size, progress=False,
                           num_buckets=num_buckets)
     sweep = phase_sweep(evaluator)
@@ -170,7 +175,7 @@ def play(agent: str, scenario: ScenarioConfig, episode_set, seed: int, num_bucke
                 values[name][chunk] = result[name][: len(chunk)]
     for name in ("spl", "success", "progress"):
         values[name] = values[name] * 100.0
-    return {"agent": agent, "seconds": time.perf_counter() - start,
+    return {"agent": getattr(agent, "label", agent), "seconds": time.perf_counter() - start,
             "per_episode": {name: value.tolist() for name, value in values.items()},
             **{name: float(np.mean(value)) for name, value in values.items()}}
 
@@ -219,6 +224,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--agents", nargs="+",
                         default=["fbe+fixed", "fbe+heuristic", "fbe+spin", "occant+fixed", "occant+heuristic"])
+    parser.add_argument("--runs", nargs="+", default=[],
+                        help="trained run directories (a several-seed run's OUT/seed-<s>), played after --agents and "
+                             "compared with the first of --agents of the same planner")
     parser.add_argument("--family", default="houseexpo")
     parser.add_argument("--num-episodes", type=int, default=200)
     parser.add_argument("--num-goals", type=int, default=3)
@@ -231,6 +239,11 @@ def main(argv=None) -> int:
     if arguments.num_episodes < 2:
         print("error: --num-episodes must be at least 2 (the paired standard error)", file=sys.stderr)
         return 2
+    try:
+        trained = [load_agent(run) for run in arguments.runs]
+    except ValueError as error:  # a directory without a trained policy: the message names the fix
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     command = "python -m experiments.camera_phases " + " ".join(sys.argv[1:] if argv is None else argv)
     scenario = ScenarioConfig(family=arguments.family, split="test", num_goals=arguments.num_goals)
     episode_set = episode_set_for(arguments.family, "test", arguments.num_goals)
@@ -238,11 +251,11 @@ def main(argv=None) -> int:
     out = Path(arguments.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows = []
-    for agent in arguments.agents:
+    for agent in [*arguments.agents, *trained]:
         rows.append(play(agent, scenario, episode_set, arguments.seed, arguments.num_buckets, arguments.batch_size,
                          arguments.num_steps))
         row = rows[-1]
-        print(f"{agent}: SPL {row['spl']:.1f} success {row['success']:.1f} search {row['search']:.0f} approach "
+        print(f"{row['agent']}: SPL {row['spl']:.1f} success {row['success']:.1f} search {row['search']:.0f} approach "
               f"{row['approach']:.0f} collisions {row['collisions']:.1f} ({row['seconds']:.0f} s)", flush=True)
         paired(rows)  # written as it goes
         out.with_suffix(".md").write_text(markdown(rows, command, arguments.family, episode_set.num_episodes,

@@ -359,3 +359,26 @@ def test_camera_phases_split_the_evaluated_episodes_steps_into_search_and_approa
     assert 0 < row["camera_away"] < steps.mean() and row["spl_change"] is None
     assert 0 < row["goal_switches"] < steps.mean()  # the exact planner's frontier fields are read
     assert "| fbe+heuristic |" in out.with_suffix(".md").read_text()
+
+
+def test_camera_phases_name_a_missing_run_and_its_fix(tmp_path, capsys):
+    from experiments import camera_phases
+
+    assert camera_phases.main(["--runs", str(tmp_path / "none"), "--out", str(tmp_path / "phases")]) == 2
+    assert capsys.readouterr().err.strip() == (f"error: no training run at {tmp_path / 'none'}; train one with "
+                                               f"`python -m jaxcam.train --out {tmp_path / 'none'}`")
+    assert not (tmp_path / "phases.md").exists()
+
+
+@pytest.mark.slow  # a second sweep compiled; the rule agents' case above checks the counts
+def test_camera_phases_play_a_trained_camera_from_its_run_directory(tmp_path, untrained_run):
+    from experiments import camera_phases
+
+    run = untrained_run("fbe+expo")  # zero weights: the camera samples uniformly
+    out = tmp_path / "phases"
+    assert camera_phases.main(["--agents", "fbe+fixed", "--runs", str(run), "--family", "procgen", "--num-episodes",
+                               "2", "--batch-size", "2", "--num-buckets", "1", "--num-steps", "40",
+                               "--out", str(out)]) == 0
+    fixed, learned = json.loads(out.with_suffix(".json").read_text())
+    assert learned["agent"].startswith("fbe+expo (") and learned["spl_change"] is not None  # paired with fbe+fixed
+    assert fixed["camera_away"] == 0 < learned["camera_away"]
