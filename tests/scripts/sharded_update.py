@@ -33,20 +33,16 @@ CONFIG = TrainConfig.flat(family="procgen", split="train", num_scenes=4, num_tra
                           map_features=32, progress=False)
 
 
-def one_update(devices: int, initial=None):
+def one_update(devices: int, initial):
     """The parameters and loss after one update on ``devices`` from ``initial`` (the one-device setup's initial
-    runner state when None), the state it starts from, and how many devices the env state was spread on. The
-    4-device update starts from the 1-device initial state, spread by ``place``: it is the update that is
-    compared, and compiling the initial state again on 4 devices cost 10-13 s."""
-    config = dataclasses.replace(CONFIG, devices=devices)
-    setup = build(config)
-    if initial is None:
-        initial = initial_runner_state(build(dataclasses.replace(CONFIG, devices=1)), CONFIG)
+    runner state, spread by ``place``: it is the update that is compared, and compiling the initial state again
+    on 4 devices cost 10-13 s), and how many devices the env state was spread on."""
+    setup = build(dataclasses.replace(CONFIG, devices=devices))
     state = place(setup, initial)  # seed axis first, the envs split along the second
     state, metrics = setup.run_chunk(state, 1)
     spread = len(jax.tree_util.tree_leaves(state.env_state)[0].sharding.device_set)
     parameters = [np.asarray(leaf) for leaf in jax.tree_util.tree_leaves(state.params)]
-    return parameters, float(metrics["total_loss"][0, 0]), spread, initial
+    return parameters, float(metrics["total_loss"][0, 0]), spread
 
 
 def evaluation(devices: int):
@@ -95,8 +91,10 @@ PARTS = ("update", "evaluation", "bucketed")
 def main(parts=PARTS):
     report = {"devices": len(jax.devices())}
     if "update" in parts:
-        single, single_loss, _, initial = one_update(1)
-        sharded, sharded_loss, spread, _ = one_update(4, initial)
+        one_device = dataclasses.replace(CONFIG, devices=1)
+        initial = initial_runner_state(build(one_device), one_device)
+        single, single_loss, _ = one_update(1, initial)
+        sharded, sharded_loss, spread = one_update(4, initial)
         difference = max(float(np.max(np.abs(a - b))) for a, b in zip(single, sharded, strict=True))
         report |= {"spread": spread, "loss": [single_loss, sharded_loss], "parameter_difference": difference,
                    "parameter_scale": max(float(np.max(np.abs(a))) for a in single)}
