@@ -45,24 +45,31 @@ def record_episode(agent, scenario: ScenarioConfig, episode_set, episode_index: 
     num_steps = world.step_budget if num_steps is None else num_steps
     camera = played.camera(world.heading_step_degrees)
     key = jax.random.fold_in(jax.random.PRNGKey(seed), episode_index)
-    observation, state, camera_state, run_key = start_episode(wrapped, camera, params, episode_index, key)
 
-    def body(carry, step_key):
-        observation, state, camera_state, done = carry
-        observation, state, camera_state, _, terminated, truncated, info = agent_step(
-            wrapped, camera, params, camera.params, observation, state, camera_state, step_key)
-        frame = {"position": state.env.pose.position, "body_heading": state.env.pose.body_heading,
-                 "camera_heading": state.env.pose.camera_heading, "done": done | terminated | truncated,
-                 "goal_index": state.env.goal_index, "found": info["found"], "explored_area": info["explored_area"]}
-        if images:
-            frame |= {"rgb": observation["rgb"], "depth": observation["depth"], "map": state.env.global_map}
-        return (observation, state, camera_state, done | terminated | truncated), frame
+    def play(params, episode_index, key):
+        observation, state, camera_state, run_key = start_episode(wrapped, camera, params, episode_index, key)
 
-    run = jax.jit(lambda carry, keys: jax.lax.scan(body, carry, keys))
-    first = {"position": state.env.pose.position, "body_heading": state.env.pose.body_heading,
-             "camera_heading": state.env.pose.camera_heading}
-    (_, final, _, _), frames = run((observation, state, camera_state, jnp.bool_(False)),
-                                   jax.random.split(run_key, num_steps))
+        def body(carry, step_key):
+            observation, state, camera_state, done = carry
+            observation, state, camera_state, _, terminated, truncated, info = agent_step(
+                wrapped, camera, params, camera.params, observation, state, camera_state, step_key)
+            frame = {"position": state.env.pose.position, "body_heading": state.env.pose.body_heading,
+                     "camera_heading": state.env.pose.camera_heading, "done": done | terminated | truncated,
+                     "goal_index": state.env.goal_index, "found": info["found"],
+                     "explored_area": info["explored_area"]}
+            if images:
+                frame |= {"rgb": observation["rgb"], "depth": observation["depth"], "map": state.env.global_map}
+            return (observation, state, camera_state, done | terminated | truncated), frame
+
+        first = {"position": state.env.pose.position, "body_heading": state.env.pose.body_heading,
+                 "camera_heading": state.env.pose.camera_heading}
+        (_, final, _, _), frames = jax.lax.scan(body, (observation, state, camera_state, jnp.bool_(False)),
+                                                jax.random.split(run_key, num_steps))
+        return first, final.env.global_map, frames
+
+    # The start and the steps in one program, the params an argument (not constants folded into it): run
+    # op by op, the reset alone compiled some 800 small programs (37 of a recording's 54 s on the CPU).
+    first, final_map, frames = jax.jit(play)(params, jnp.int32(episode_index), key)
     frames = jax.tree_util.tree_map(np.asarray, frames)
     done = frames["done"]
     length = int(np.argmax(done)) + 1 if done.any() else num_steps
@@ -74,7 +81,7 @@ def record_episode(agent, scenario: ScenarioConfig, episode_set, episode_index: 
         episode["map"] = episode["map"][:, :rows, :cols]
     episode |= {
         "occupancy": np.asarray(params.scenes.occupancy[scene])[:rows, :cols],
-        "final_map": np.asarray(final.env.global_map)[:rows, :cols],
+        "final_map": np.asarray(final_map)[:rows, :cols],
         "goals": np.asarray(cell_centres(params.episodes.goal_cells[episode_index], params.scenes.cell_size)),
         "goal_colors": np.asarray(params.episodes.goal_colors[episode_index]),
         "cell_size": params.scenes.cell_size,
