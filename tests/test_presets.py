@@ -53,11 +53,12 @@ def test_an_unknown_preset_is_one_line_and_exit_2(capsys):
 
 def test_the_cpu_preset_trains_a_few_updates_on_a_tiny_bank(tmp_path):
     """The preset's network, planner, seeds and PPO rules, on 3 houseexpo scenes for 2 updates of 4 envs x 8
-    steps: its sizes shrunk, and 2 of its 3 buckets (each bucket compiles an env step of its own). This is
-    also the suite's training on a bucketed bank (test_buckets.py's own run is in the slow suite)."""
+    steps, one epoch of 2 minibatches: its sizes shrunk (the CPU unrolls the epochs' minibatch steps, and the
+    preset's 2 x 4 took 60 s more to compile), and 2 of its 3 buckets (each bucket compiles an env step of its
+    own). This is also the suite's training on a bucketed bank (test_buckets.py's own run is in the slow suite)."""
     config = CPU.replace(num_scenes=3, num_train_episodes=6, num_envs=4, num_steps=8, total_frames=64,
                          log_every=32, checkpoint_every=64, final_eval=False, progress=False, out=str(tmp_path),
-                         num_buckets=2)
+                         num_buckets=2, update_epochs=1, num_minibatches=2)
     summary = train(config)
     assert summary["frames"] == 64
     saved = json.loads((tmp_path / "config.json").read_text())["train"]
