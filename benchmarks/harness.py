@@ -55,8 +55,15 @@ def device_description() -> str:
     return f"{device.platform} ({device.device_kind})"
 
 
+# Environment variables that change what a benchmark measures; a results file's command carries those that were set
+# (a row run with XLA's flags and one without are different programs).
+MEASURED_ENVIRONMENT = ("XLA_FLAGS",)
+
+
 def command_line() -> str:
-    return " ".join(shlex.quote(part) for part in ["python", "-m", _module_name(), *sys.argv[1:]])
+    """The command that made this run, as one shell line: its ``MEASURED_ENVIRONMENT`` settings, then the module."""
+    settings = [f"{name}={shlex.quote(os.environ[name])}" for name in MEASURED_ENVIRONMENT if os.environ.get(name)]
+    return " ".join([*settings, *(shlex.quote(part) for part in ["python", "-m", _module_name(), *sys.argv[1:]])])
 
 
 def _module_name() -> str:

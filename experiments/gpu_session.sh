@@ -2,7 +2,7 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
-#     stepcost chunks benchbuckettrain bucketcurve tables large headroom benchseeds benchmjx robustness train benche2e
+#     graphs stepcost chunks benchbuckettrain bucketcurve tables large headroom benchseeds benchmjx robustness train benche2e
 #     e2e tableb
 #     (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
@@ -129,6 +129,15 @@ run_stage() {
       # and on the 2x coarser planning grid (AgentConfig.planning_stride).
       stage "${BENCH_LIMIT:-330}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 \
         --no-baseline --batches 1024 4096 16384 --steps 32 --num-buckets 3 1 --planners exact:1 exact:2 incremental:2 ;;
+    graphs)
+      # Issue 27: about 4.5 ms of every step is a fixed latency, the chain of small kernels in the sweeps' loops
+      # (docs/design/performance.md, "What bounds the GPU step"). The same step with XLA's command buffers (CUDA
+      # graphs) extended to while loops and conditionals, beside the default, each in a process of its own on the
+      # same machine (the flags are read at start-up; the results file's command names them).
+      for flags in "" "--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"; do
+        stage "${BENCH_LIMIT:-300}" env XLA_FLAGS="$flags" python -m benchmarks.env --family houseexpo --split train \
+          --num-scenes 0 --no-baseline --batches ${GRAPHS_BATCHES:-4096} --steps 32 --num-buckets 3 --planners incremental:2
+      done ;;
     stepcost)
       # Issue 27: the incremental planner against today's exact one in the same calls: the full step on the houseexpo
       # train bank (target >= 1 M env-steps/s at 4,096 envs; the GPU's own bytes per env-step beside the traffic
@@ -160,7 +169,7 @@ run_stage() {
         --num-buckets 1 3
       stage "${BENCH_LIMIT:-150}" python -m benchmarks.profile --num-envs 1024 --num-steps 128 --num-buckets 1 3 \
         --top 25 ;;
-    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, stepcost, chunks, benchbuckettrain, bucketcurve, tables, large," \
+    *) echo "unknown stage $1 (bench, benchplanner, benchlayouts, benchtrain, benchbuckets, graphs, stepcost, chunks, benchbuckettrain, bucketcurve, tables, large," \
       "headroom, benchseeds, benchmjx, robustness, train, benche2e, e2e, tableb)" ;;
   esac
 }

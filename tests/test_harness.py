@@ -6,7 +6,7 @@ import signal
 
 import pytest
 
-from benchmarks.harness import ResultWriter, keeping_rows
+from benchmarks.harness import ResultWriter, command_line, keeping_rows
 
 
 @pytest.mark.parametrize("signal_number", [signal.SIGTERM, signal.SIGINT])
@@ -45,6 +45,17 @@ def test_a_killed_run_leaves_its_rows_and_the_next_run_keeps_them(tmp_path):
     rows = [json.loads(line)["variant"] for line in (tmp_path / "harness_test.jsonl").read_text().splitlines()]
     assert rows == ["row of the killed run", "row of the next run"]
     assert sorted(path.name for path in tmp_path.iterdir()) == ["harness_test.jsonl", "harness_test.md"]
+
+
+def test_the_command_carries_xlas_flags_when_they_were_set(tmp_path, monkeypatch):
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    assert command_line().startswith("python -m ")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_enable_command_buffer=FUSION,WHILE --xla_gpu_graph_min_graph_size=1")
+    writer = ResultWriter("harness_test", ["variant"], tmp_path)
+    writer.add(variant="with flags")
+    markdown, _ = writer.write()
+    assert ("Command: `XLA_FLAGS='--xla_gpu_enable_command_buffer=FUSION,WHILE --xla_gpu_graph_min_graph_size=1' "
+            "python -m ") in markdown.read_text()
 
 
 def test_chunk_setting_traces_the_step_in_the_named_chunks_and_labels_the_row():
