@@ -5,7 +5,8 @@ HouseExpo plan takes, so the tests that need an env use one: ``tiny_house(PLAN, 
 (the session fixture ``tiny_house`` is that function) returns its scene bank, the episode config,
 the sampled episode set, its goal fields and the ``EnvParams`` of both.
 
-It also gives the whole session one persistent compilation cache (``pytest_configure``).
+It also gives the whole session one persistent compilation cache and LLVM's optimisation level 1
+(``pytest_configure``).
 """
 
 from __future__ import annotations
@@ -28,11 +29,28 @@ from jaxcam.scenes import SceneBank, from_ascii, make_bank
 CACHE_VARIABLE = "JAXCAM_TEST_COMPILATION_CACHE"
 
 
+# LLVM's optimisation level for the programs the tests compile: the suite compiles far more than it runs. Measured on
+# the 2-core box, two tests alone at a time, the orders swapped (docs/design/performance.md, "The test suite"): at level
+# 1 the preset's training took 113 against 129 s and 101 against 107, CartPole 44 against 52, the camera-return
+# ranking 43 against 43 at XLA's default. Level 0 had cost the long-running tests up to 4x. "default": XLA's own.
+OPTIMIZATION_VARIABLE = "JAXCAM_TEST_OPTIMIZATION_LEVEL"
+
+
+def _set_optimization_level() -> None:
+    """Before JAX makes its CPU backend (importing jaxcam does not): this process's, and those of xdist's workers and
+    the CLI subprocesses, which inherit the environment. A level already in XLA_FLAGS is kept."""
+    level = os.environ.get(OPTIMIZATION_VARIABLE, "1")
+    flags = os.environ.get("XLA_FLAGS", "")
+    if level != "default" and "xla_backend_optimization_level" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_backend_optimization_level={level}".strip()
+
+
 def pytest_configure(config):
     import jax
 
     from jaxcam import compilation_cache
 
+    _set_optimization_level()
     if os.environ.get(CACHE_VARIABLE) == "off":
         return
     if CACHE_VARIABLE not in os.environ:  # the first process (xdist's controller, or a plain pytest)
