@@ -29,10 +29,9 @@ from jaxcam.scenes import SceneBank, from_ascii, make_bank
 CACHE_VARIABLE = "JAXCAM_TEST_COMPILATION_CACHE"
 
 
-# LLVM's optimisation level for the programs the tests compile: the suite compiles far more than it runs. Measured on
-# the 2-core box, two tests alone at a time, the orders swapped (docs/design/performance.md, "The test suite"): at level
-# 1 the preset's training took 113 against 129 s and 101 against 107, CartPole 44 against 52, the camera-return
-# ranking 43 against 43 at XLA's default. Level 0 had cost the long-running tests up to 4x. "default": XLA's own.
+# LLVM's optimisation level for the programs the tests compile: the suite compiles far more than it runs. Level 1
+# compiled faster without slowing the long-running tests, which level 0 had (docs/design/performance.md, "The test
+# suite", has the measurements). "default": XLA's own.
 OPTIMIZATION_VARIABLE = "JAXCAM_TEST_OPTIMIZATION_LEVEL"
 
 
