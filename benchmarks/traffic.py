@@ -134,11 +134,32 @@ def _in_place_update(computation: Computation, instruction: Instruction) -> tupl
     return operand.name, 2 * computation.instructions[instruction.operands[2]].bytes
 
 
+def _sliced_bytes(computation: Computation, instruction: Instruction) -> int:
+    """Bytes a fused computation reads of a slice it takes: the slices taken of it in turn when those
+    are all its users (through bitcasts: a gather of a gathered grid reads only the cells the second
+    gather picks, the fused code computes no other element), else all of it."""
+    total = 0
+    frontier = [instruction]
+    while frontier:
+        current = frontier.pop()
+        users = computation.users(current.name)
+        if not users or current.root:
+            return instruction.bytes
+        for user in users:
+            if user.opcode == "bitcast":
+                frontier.append(user)
+            elif user.opcode in _SLICING and user.operands[0] == current.name:
+                total += _sliced_bytes(computation, user)
+            else:
+                return instruction.bytes
+    return min(total, instruction.bytes)
+
+
 def _parameter_read_bytes(computation: Computation, parameter: Instruction, in_place: set[str]) -> int:
     """Bytes a fused computation reads of one parameter: the slices its slicing users take when
-    those are all its users (through bitcasts; overlapping slices, such as a stencil's shifted
-    neighbours, read no more than the whole parameter; the buffer an update writes in place is read
-    only where it is sliced), else all of it."""
+    those are all its users (through bitcasts and slices of slices; overlapping slices, such as a
+    stencil's shifted neighbours, read no more than the whole parameter; the buffer an update writes in
+    place is read only where it is sliced), else all of it."""
     total = 0
     frontier = [parameter]
     while frontier:
@@ -147,7 +168,7 @@ def _parameter_read_bytes(computation: Computation, parameter: Instruction, in_p
             if user.opcode == "bitcast":
                 frontier.append(user)
             elif user.opcode in _SLICING and user.operands[0] == current.name:
-                total += user.bytes
+                total += _sliced_bytes(computation, user)
             elif parameter.name in in_place and user.opcode in _UPDATING and user.operands[0] == current.name:
                 continue  # the buffer written in place: only its slices read above count
             else:

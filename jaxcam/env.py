@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxcam import heuristic, kinematics, mapping, sensors, spaces
+from jaxcam import geodesic, heuristic, kinematics, mapping, sensors, spaces
 from jaxcam.config import EMBODIMENTS, CoreConfig, EpisodeConfig, MjxConfig, _require, heading_radians
 from jaxcam.embodiment import make_embodiment
 from jaxcam.episodes import EpisodeBank, cell_centres
@@ -269,7 +269,13 @@ class MultiON:
             episode_key, mapper_key = jax.random.split(key)
             next_episode = jax.random.randint(episode_key, (), 0, params.episodes.num_episodes, dtype=jnp.int32)
             blank = self._blank_state(params, next_episode, mapper_key)
-            moved = jax.tree_util.tree_map(lambda fresh, current: jnp.where(done, fresh, current), blank, moved)
+            # The map, the state's one grid, is cleared where the episode ended only: under vmap on the CPU
+            # that is a write of the ended envs' maps in place, where a select reads and writes every env's
+            # map every step (docs/design/performance.md, "Copies of the carried grids").
+            (global_map,) = geodesic.active_only(lambda kept: (jnp.zeros_like(kept),), lambda kept: (kept,),
+                                                 carried=1)(moved.global_map, done)
+            moved = jax.tree_util.tree_map(lambda fresh, current: jnp.where(done, fresh, current),
+                                           blank.replace(global_map=global_map), moved.replace(global_map=global_map))
         sensed = self._sense(moved, params, key)
         transition = Transition(
             navigation_reward=reward,

@@ -378,9 +378,10 @@ def _relax_rounds(distance, free, rounds: int, layout: SweepLayout):
     return lax.fori_loop(0, rounds, lambda _, value: _sweep_round(value, grids, layout), distance)
 
 
-def _rounds_kernel(distance_cells, free, rounds: int):
+def _rounds_kernel(distance_cells, free, rounds: int, masked: bool = False):
     """(kernel (distance, free) -> distance of ``rounds`` rounds in the backend's layout, the distances
-    with non-free cells at +inf, free as bool), after checking the arguments."""
+    with non-free cells at +inf (as given when ``masked``: the caller keeps them so), free as bool), after
+    checking the arguments."""
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
         raise ValueError(f"rounds must be a static Python int >= 0, got {rounds!r}")
     distance_cells = jnp.asarray(distance_cells, jnp.float32)
@@ -389,7 +390,7 @@ def _rounds_kernel(distance_cells, free, rounds: int):
     layout = sweep_layout()
     kernel = functools.partial(_relax_rounds, rounds=rounds, layout=layout)
     kernel = _batch_minor(kernel) if layout.batch_minor else kernel
-    return kernel, jnp.where(free, distance_cells, INF), free
+    return kernel, distance_cells if masked else jnp.where(free, distance_cells, INF), free
 
 
 def relax_cells(distance_cells, free, rounds: int) -> jax.Array:
@@ -412,7 +413,7 @@ def active_chunk_size(batch_size: int) -> int:
     return -(-batch_size // max(1, sweep_layout().active_chunks))
 
 
-def active_only(function, inactive):
+def active_only(function, inactive, carried: int = 0):
     """``(*args, active) -> function(*args)`` where ``active`` (a bool), ``inactive(*args)`` where not,
     for a ``function`` too costly to run for every member of a vmapped batch.
 
@@ -422,6 +423,12 @@ def active_only(function, inactive):
     spare slots read a clipped index and are written nowhere). With none (0), ``function`` runs for
     every member and a select keeps the inactive members' ``inactive`` values. ``inactive`` should be
     cheap: it runs for every member.
+
+    ``carried``: ``function`` and ``inactive`` return tuples whose first ``carried`` items ``inactive``
+    returns as its first ``carried`` arguments, unchanged. The chunks then read those arguments from the
+    loop's result, which still holds them until each active member's one write, and XLA updates them in
+    place: read from the arguments, the result (the same buffer) is copied whole before the loop, a copy
+    of every member's grid each call (docs/design/performance.md, "Copies of the carried grids").
     """
 
     @jax.custom_batching.custom_vmap
@@ -452,7 +459,8 @@ def active_only(function, inactive):
         def run_chunk(index, result):
             slots = lax.dynamic_slice_in_dim(order, index * chunk, chunk)
             valid = index * chunk + jnp.arange(chunk, dtype=jnp.int32) < count
-            computed = jax.vmap(function)(*(jnp.take(value, slots, axis=0, mode="clip") for value in args))
+            inputs = (*result[:carried], *args[carried:])
+            computed = jax.vmap(function)(*(jnp.take(value, slots, axis=0, mode="clip") for value in inputs))
             slots = jnp.where(valid, slots, axis_size)  # spare slots write nowhere
             return jax.tree_util.tree_map(lambda kept, value: kept.at[slots].set(value, mode="drop"), result, computed)
 
@@ -461,9 +469,13 @@ def active_only(function, inactive):
     return one
 
 
-def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple[jax.Array, jax.Array]:
+def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled, masked: bool = False
+                          ) -> tuple[jax.Array, jax.Array]:
     """(distances, lowered): ``relax_cells`` of a field where ``unsettled``, and where not, only its
-    non-free cells set to +inf; ``lowered`` (bool) is whether the call lowered any value.
+    non-free cells set to +inf; ``lowered`` (bool) is whether the call lowered any value. ``masked``
+    (static): ``distance_cells`` is +inf on every non-free cell already, and the pass that sets them is
+    left out (the incremental planner sets them only where ``free`` changed: a pass over the whole
+    field every step was 7 % of its step's traffic).
 
     A field the last call did not lower is a fixed point of the relaxation on that call's ``free``,
     and it stays one on any ``free`` that has lost cells since (its values bound every remaining
@@ -472,7 +484,7 @@ def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple
     none out, which it measured faster): the anytime planner's fields settle in 2-4 of their 8 rounds
     (docs/design/geodesic.md), so most of the rounds it paid for changed nothing.
     """
-    kernel, masked, free = _rounds_kernel(distance_cells, free, rounds)
+    kernel, distance_cells, free = _rounds_kernel(distance_cells, free, rounds, masked)
 
     def relaxed(distance, free):
         after = kernel(distance, free)
@@ -481,7 +493,7 @@ def relax_unsettled_cells(distance_cells, free, rounds: int, unsettled) -> tuple
     def left_out(distance, free):
         return distance, jnp.zeros((), bool)
 
-    return active_only(relaxed, left_out)(masked, free, jnp.asarray(unsettled, dtype=bool))
+    return active_only(relaxed, left_out, carried=1)(distance_cells, free, jnp.asarray(unsettled, dtype=bool))
 
 
 def relax_window(distance, free, rounds: int) -> jax.Array:

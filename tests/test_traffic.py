@@ -61,3 +61,21 @@ def test_an_operation_is_named_by_its_jaxcam_line_and_counted_to_the_outermost_p
                       ("/x/jaxcam/sensors.py", "sensors.py:272 depth_scan")]) == "depth scan"
     assert step_part([("/x/jaxcam/env.py", "env.py:272 MultiON.transition")]) == "env.py:272 MultiON.transition"
     assert step_part([]) == "unknown"
+
+
+def test_a_gather_of_a_gathered_grid_reads_the_cells_it_picks():
+    """A scene picked from a bank and then a few of its cells read, in one kernel: the fused code reads those
+    cells, not the scene (the move's collision test under vmap: 49 cells of a 300 x 300 scene). Counted as
+    the scene, this reads 360 kB."""
+    bank = jnp.zeros((6, 300, 300), bool)
+    scene_of_episode = jnp.array([1, 2, 3, 4, 5, 0], jnp.int32)
+    episodes, corners = jnp.arange(4, dtype=jnp.int32), jnp.arange(4, dtype=jnp.int32) * 10
+
+    def blocked(bank, episode, corner):
+        occupancy = bank[scene_of_episode[episode]]
+        rows = jnp.clip(corner + jnp.arange(7)[:, None] + jnp.zeros((1, 7), jnp.int32), 0, 299)
+        cols = jnp.clip(corner + jnp.arange(7)[None, :] + jnp.zeros((7, 1), jnp.int32), 0, 299)
+        return jnp.any(occupancy[rows, cols])
+
+    moved = compiled_traffic(jax.jit(jax.vmap(blocked, in_axes=(None, 0, 0))), (bank, episodes, corners)).total
+    assert moved < 4 * 1024  # the 4 x 49 cells and their indices

@@ -296,6 +296,24 @@ def box_blocks(box_shape, stride: int, world) -> tuple[int, int]:
     return tuple((size + 2 * margin - 1) // stride + 2 for size in box_shape)
 
 
+def mask_changed(field, planning_free, changed, goal_planning_cells, stride: int):
+    """``field`` at +inf on the non-free planning cells of the windows in ``changed`` ((first planning cell,
+    static (rows, cols) in map cells) each) and of the episode's goals, elsewhere as it was.
+
+    The planning cells' free set changes only there: in the windows whose masks a step derived again, and at
+    a goal's cell, which the goal being planned to keeps free (the previous goal's cell loses that when the
+    goal changes). Everywhere else the field holds the last step's output, which is +inf on that step's
+    non-free cells (every cell ends a round relaxed, and a relaxed non-free cell is +inf; a field left out
+    is the last step's masked one), so this equals ``where(planning_free, field, inf)`` over the grid."""
+    for first, shape in changed:
+        size = (shape[0] // stride, shape[1] // stride)
+        window = lax.dynamic_slice(field, (first[0], first[1]), size)
+        free = lax.dynamic_slice(planning_free, (first[0], first[1]), size)
+        field = lax.dynamic_update_slice(field, jnp.where(free, window, jnp.inf), (first[0], first[1]))
+    rows, cols = goal_planning_cells[:, 0], goal_planning_cells[:, 1]
+    return field.at[rows, cols].set(jnp.where(planning_free[rows, cols], field[rows, cols], jnp.inf))
+
+
 def runs_round(state: IncrementalPlannerState, goal_index, restart):
     """Whether the build runs its rounds this step: it restarts, or it is not settled under this goal. A
     settled build is a fixed point on a free set that only loses cells (the map's obstacles and bumps only
@@ -353,14 +371,18 @@ def plan(
     # The planning cells under each mapper box, then around the agent (the frontier disc moved with it).
     _, inflation_reach = _inflation(world)
     margin = max(inflation_reach, 1)
+    changed = []  # (first planning cell, static size) of every window whose cells were derived again
     for origin in box_origins:
-        blocks, frontier_blocks, _, _ = update_blocks(blocks, frontier_blocks, coarse_cells(origin - margin, stride),
-                                                      box_blocks(box_shape, stride, world), derive_at, stride, world)
+        blocks, frontier_blocks, derived, first = update_blocks(
+            blocks, frontier_blocks, coarse_cells(origin - margin, stride), box_blocks(box_shape, stride, world),
+            derive_at, stride, world)
+        changed.append((first, derived.navigable.shape))
     reach = agent_reach(agent_config, world)
     agent_count = (2 * reach // stride + 2,) * 2
     blocks, frontier_blocks, near, near_first = update_blocks(blocks, frontier_blocks,
                                                               coarse_cells(agent_cell - reach, stride),
                                                               agent_count, derive_at, stride, world)
+    changed.append((near_first, near.navigable.shape))
     at_goal = goal_masks(derive_at, goal_cell, shape, world)
 
     # plan()'s sources on the planning grid: the goal cell stays free (and a source) under an inflated
@@ -377,8 +399,10 @@ def plan(
 
     target_goal, restart = planners.build_target(state, goal_seen, goal_index, episode_start, agent_config)
     building = jnp.where(restart, geodesic.initial_cells(planning_free, sources), state.building)
+    building = mask_changed(building, planning_free, changed, coarse_cells(episodes.goal_cells[episode_index], stride),
+                            stride)
     building, lowered = geodesic.relax_unsettled_cells(building, planning_free, agent_config.relaxations_per_step,
-                                                       runs_round(state, goal_index, restart))
+                                                       runs_round(state, goal_index, restart), masked=True)
     settled_goal = jnp.where(lowered, UNSETTLED, goal_index).astype(jnp.int32)
 
     stale = episode_start | ((state.following_goal != NO_GOAL) & (state.following_goal != goal_index))
