@@ -37,6 +37,7 @@ from jaxcam import geodesic, heuristic, kinematics, mapping, sensors, spaces
 from jaxcam.config import EMBODIMENTS, CoreConfig, EpisodeConfig, MjxConfig, _require, heading_radians
 from jaxcam.embodiment import make_embodiment
 from jaxcam.episodes import EpisodeBank, cell_centres
+from jaxcam.grid import SceneOfBank
 from jaxcam.metrics import EpisodeMetrics, episode_metrics
 from jaxcam.rewards import angle_between, angle_to_point, camera_reward, navigation_reward
 from jaxcam.scenes.bank import SceneBank
@@ -456,7 +457,7 @@ class MultiON:
         """
         core = self.config.core
         episode = state.episode_index
-        occupancy = params.scenes.occupancy[params.episodes.scene_index[episode]]
+        occupancy = SceneOfBank(params.scenes.occupancy, params.episodes.scene_index[episode])
         depth_key, pose_key = jax.random.split(jax.random.fold_in(key, SENSE_KEY))
         offset = mapping.registration_offset(pose_key, core) if core.map.pose_noise > 0 else None
         goal_positions = cell_centres(params.episodes.goal_cells[episode], core.world.cell_size)

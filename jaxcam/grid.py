@@ -11,6 +11,8 @@ shape and a jitted kernel would recompile for each one). Tests check that the tw
 - ``window_indices``: the grid indices of a window along one axis, read out of an ``arange``
   rather than added to its start (the XLA-on-CPU trap it avoids is in its docstring).
 - ``coarse_cells``: floor division of cell indices by a planning stride, a shift where it can be.
+- ``SceneOfBank``: one scene of a bank of equal grids, read only where it is used (``grid_cells``,
+  ``grid_window``): the sensors and the mapper take it in place of the scene's grid.
 - ``largest_component``: the largest connected set of free cells under the geodesic kernel's
   neighbour rule (8-connected, a diagonal step needs both orthogonal neighbours free). Under
   that rule a diagonal step is only allowed where the two-step orthogonal detour exists, so
@@ -26,8 +28,55 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from flax import struct
 from jax import lax
 from scipy import ndimage
+
+
+@struct.dataclass
+class SceneOfBank:
+    """Scene ``index`` of ``bank`` (bool[S, H, W]), for the kernels that read a few of its cells.
+
+    ``bank[index]`` under vmap is a gather of every env's whole scene, and when several kernels read it
+    (the depth scan, the mapper's box, goal visibility) XLA makes it whole in memory: a copy of each env's
+    scene every step (docs/design/performance.md, "Copies of the carried grids"). ``grid_cells`` and
+    ``grid_window`` read this from the bank itself, only the cells they take.
+    """
+
+    bank: jax.Array
+    index: jax.Array
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.bank.shape[1:]
+
+    @property
+    def ndim(self) -> int:
+        return 2
+
+
+def as_grid(grid):
+    """A ``SceneOfBank`` as it is, anything else as a bool array."""
+    return grid if isinstance(grid, SceneOfBank) else jnp.asarray(grid, bool)
+
+
+def whole_grid(grid) -> jax.Array:
+    """bool[H, W]: the grid made whole (a ``SceneOfBank``'s scene gathered from its bank)."""
+    return grid.bank[grid.index] if isinstance(grid, SceneOfBank) else jnp.asarray(grid, bool)
+
+
+def grid_cells(grid, rows, cols) -> jax.Array:
+    """``grid[rows, cols]`` for int32 indices inside the grid (not checked), of a bool grid or a ``SceneOfBank``."""
+    if isinstance(grid, SceneOfBank):  # three indices: a flat one overflows int32 past 2^31 cells of bank
+        return grid.bank.at[grid.index, rows, cols].get(mode="promise_in_bounds")
+    return grid.reshape(-1).at[rows * grid.shape[1] + cols].get(mode="promise_in_bounds")
+
+
+def grid_window(grid, first, size: tuple[int, int]) -> jax.Array:
+    """``lax.dynamic_slice(grid, first, size)`` of a bool grid or a ``SceneOfBank`` (starts clamped alike)."""
+    if isinstance(grid, SceneOfBank):
+        return lax.dynamic_slice(grid.bank, (grid.index, first[0], first[1]), (1, *size))[0]
+    return lax.dynamic_slice(grid, (first[0], first[1]), size)
 
 
 def inflation_offsets(agent_radius: float, cell_size: float) -> tuple[tuple[int, int], ...]:

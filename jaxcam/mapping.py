@@ -57,7 +57,7 @@ import numpy as np
 from jax import lax
 
 from jaxcam.config import MAPPERS, CoreConfig, MapConfig, SensorConfig, WorldConfig
-from jaxcam.grid import window_indices
+from jaxcam.grid import as_grid, grid_window, whole_grid, window_indices
 
 UNEXPLORED = 0
 FREE = 1
@@ -471,7 +471,7 @@ def local_observation(occupancy, pose, depths, key, config: CoreConfig):
     """
     geometry = _box_geometry(config)
     box = _camera_box(occupancy.shape, pose.position, pose.camera_heading, config, geometry)
-    obstacle = lax.dynamic_slice(jnp.asarray(occupancy, bool), (box.origin[0], box.origin[1]), geometry.shape)
+    obstacle = grid_window(as_grid(occupancy), box.origin, geometry.shape)
     if config.map.mapper == "depth":
         values = _depth_local(obstacle, box, depths, config)
     elif config.map.mapper == "anticipated":
@@ -513,8 +513,9 @@ def update_global_map_with_gain(occupancy, global_map, pose, depths, key, config
 
     The gain equals ``explored_area(new) - explored_area(old)`` but is counted on the box
     only: reducing the whole 250 x 250 map every step costs 3 to 6 times the update (docs/design/mapping.md).
+    ``occupancy``: bool[H, W] or a ``grid.SceneOfBank``.
     """
-    occupancy = jnp.asarray(occupancy, bool)
+    occupancy = as_grid(occupancy)
     global_map = jnp.asarray(global_map, jnp.uint8)
     depths = jnp.asarray(depths, jnp.float32)
     _check_inputs(occupancy, global_map, depths, config)
@@ -526,7 +527,7 @@ def update_global_map_with_gain(occupancy, global_map, pose, depths, key, config
         # and whatever lands outside is cut away again).
         padding = ((0, max(0, box_rows - height)), (0, max(0, box_cols - width)))
         padded_map, _ = update_global_map_with_gain(
-            jnp.pad(occupancy, padding, constant_values=True),
+            jnp.pad(whole_grid(occupancy), padding, constant_values=True),
             jnp.pad(global_map, padding),
             pose,
             depths,

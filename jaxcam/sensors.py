@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxcam.config import CoreConfig, SensorConfig, WorldConfig, field_of_view_radians, heading_radians
+from jaxcam.grid import as_grid, grid_cells
 from jaxcam.kinematics import Pose, wrap_angle
 
 GOAL_COLOR_NAMES = ("red", "green", "blue", "yellow", "white", "pink", "black", "cyan")
@@ -103,7 +104,6 @@ def _first_hits(occupancy, origin_cells, directions, count_x: int, count_y: int,
     True where the hit crossing is a vertical (x = const) boundary).
     """
     height, width = occupancy.shape
-    flat = occupancy.reshape(-1)
     size = jnp.array([width, height], dtype=jnp.float32)
     first_cell = jnp.floor(origin_cells)
     safe_directions = jnp.where(directions != 0, directions, 1.0)
@@ -117,7 +117,7 @@ def _first_hits(occupancy, origin_cells, directions, count_x: int, count_y: int,
     def occupied(rows, columns):
         rows = jnp.clip(rows, 0, height - 1).astype(jnp.int32)
         columns = jnp.clip(columns, 0, width - 1).astype(jnp.int32)
-        return flat.at[rows * width + columns].get(mode="promise_in_bounds")
+        return grid_cells(occupancy, rows, columns)
 
     # Coordinates relative to the origin's cell keep float32 precision where it matters: a ray
     # running along a cell boundary stays within a few ulps of 0 there, not of e.g. 15.0.
@@ -264,9 +264,10 @@ def depth_scan(occupancy, pose: Pose, core_config: CoreConfig) -> jax.Array:
     """float32[R]: Euclidean distance along each column's ray to the first obstacle cell.
 
     Capped at ``max_depth`` (no wall within range reads max_depth). Readings below
-    ``min_depth`` are returned as they are; the consumer decides whether they count.
+    ``min_depth`` are returned as they are; the consumer decides whether they count. ``occupancy``:
+    bool[H, W] or a ``grid.SceneOfBank``.
     """
-    occupancy = jnp.asarray(occupancy)
+    occupancy = as_grid(occupancy)
     _check_grid(occupancy)
     angles = scan_angles(pose.camera_heading, core_config.sensor, core_config.world)
     distance, _ = _cast(
@@ -432,11 +433,12 @@ def object_visibility(occupancy, pose: Pose, object_positions, core_config: Core
     An object is visible when its centre lies inside the horizontal field of view around the
     camera heading (edges included), within ``max_depth`` (Euclidean), and the ray from the
     camera to the centre enters no obstacle cell before reaching it. Objects themselves never
-    block rays. An object at the camera's own position counts as visible.
+    block rays. An object at the camera's own position counts as visible. ``occupancy``: bool[H, W] or a
+    ``grid.SceneOfBank``.
     """
     sensor = core_config.sensor
     world = core_config.world
-    occupancy = jnp.asarray(occupancy)
+    occupancy = as_grid(occupancy)
     _check_grid(occupancy)
     object_positions = jnp.asarray(object_positions, dtype=jnp.float32)
     if object_positions.ndim != 2 or object_positions.shape[-1] != 2:

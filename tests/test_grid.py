@@ -218,3 +218,39 @@ def test_window_indices_are_start_plus_arange_inside_the_axis(start, count):
 def test_coarse_cells_is_floor_division(stride):
     cells = jnp.arange(-20, 21, dtype=jnp.int32)
     np.testing.assert_array_equal(np.asarray(grid.coarse_cells(cells, stride)), np.arange(-20, 21) // stride)
+
+
+def test_a_scene_of_a_bank_senses_and_maps_what_its_grid_does():
+    """The sensors and the mapper read a ``SceneOfBank`` (the env's scene, read from the bank where it is used)
+    exactly as the scene's own grid, under vmap as the env runs them, for every mapper."""
+    from jaxcam import mapping, sensors
+    from jaxcam.config import CoreConfig, MapConfig
+    from jaxcam.grid import SceneOfBank
+    from jaxcam.kinematics import Pose
+
+    rng = np.random.default_rng(3)
+    bank = rng.random((5, 120, 136)) < 0.08
+    bank[:, :, :2] = bank[:, :, -2:] = bank[:, :2, :] = bank[:, -2:, :] = True
+    bank = jnp.asarray(bank)
+    scenes = jnp.array([4, 0, 2, 2], jnp.int32)
+    poses = Pose(position=jnp.asarray(rng.uniform(0.4, 5.5, (4, 2)), jnp.float32),
+                 body_heading=jnp.zeros(4, jnp.int32), camera_heading=jnp.array([0, 3, 7, 11], jnp.int32))
+    goals = rng.uniform(0.3, 5.8, (4, 3, 2))
+    angles = np.radians(np.asarray(poses.camera_heading) * CoreConfig().world.heading_step_degrees)
+    goals[:, 0] = np.asarray(poses.position) + 0.1 * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    goals = jnp.asarray(goals, jnp.float32)  # the first goal of each just in front of its camera
+    for mapper in ("depth", "anticipated", "noisy"):
+        config = CoreConfig().replace(map=MapConfig(mapper=mapper))
+
+        def sense(occupancy, pose, goal_positions, config=config):
+            depths = sensors.depth_scan(occupancy, pose, config)
+            global_map = jnp.zeros(occupancy.shape, jnp.uint8)
+            mapped = mapping.update_global_map_with_gain(occupancy, global_map, pose, depths,
+                                                         jax.random.PRNGKey(1), config)
+            return depths, mapped, sensors.object_visibility(occupancy, pose, goal_positions, config)
+
+        whole = jax.jit(jax.vmap(lambda scene, pose, goal: sense(bank[scene], pose, goal)))(scenes, poses, goals)
+        viewed = jax.jit(jax.vmap(lambda scene, pose, goal: sense(SceneOfBank(bank, scene), pose, goal)))(
+            scenes, poses, goals)
+        chex.assert_trees_all_equal(whole, viewed)
+        assert np.asarray(whole[1][0]).any() and np.asarray(whole[2]).any() and not np.asarray(whole[2]).all()

@@ -398,7 +398,10 @@ def plan(
                         jnp.where(any_frontier, frontier_sources, open_sources))
 
     target_goal, restart = planners.build_target(state, goal_seen, goal_index, episode_start, agent_config)
-    building = jnp.where(restart, geodesic.initial_cells(planning_free, sources), state.building)
+    # A build restarts every replan_interval steps: under vmap on the CPU only the restarting envs write theirs.
+    (building,) = geodesic.active_only(lambda _, free, start: (geodesic.initial_cells(free, start),),
+                                       lambda kept, _, __: (kept,), carried=1)(state.building, planning_free, sources,
+                                                                               restart)
     building = mask_changed(building, planning_free, changed, coarse_cells(episodes.goal_cells[episode_index], stride),
                             stride)
     building, lowered = geodesic.relax_unsettled_cells(building, planning_free, agent_config.relaxations_per_step,
