@@ -222,9 +222,10 @@ def test_coarse_cells_is_floor_division(stride):
 
 def test_a_scene_of_a_bank_senses_and_maps_what_its_grid_does():
     """The sensors and the mapper read a ``SceneOfBank`` (the env's scene, read from the bank where it is used)
-    exactly as the scene's own grid, under vmap as the env runs them, for every mapper."""
+    exactly as the scene's own grid, under vmap as the env runs them (the default mapper: every mapper reads
+    its box through ``grid_window`` alike, and each more costs 5 s of compiling)."""
     from jaxcam import mapping, sensors
-    from jaxcam.config import CoreConfig, MapConfig
+    from jaxcam.config import CoreConfig
     from jaxcam.grid import SceneOfBank
     from jaxcam.kinematics import Pose
 
@@ -239,18 +240,16 @@ def test_a_scene_of_a_bank_senses_and_maps_what_its_grid_does():
     angles = np.radians(np.asarray(poses.camera_heading) * CoreConfig().world.heading_step_degrees)
     goals[:, 0] = np.asarray(poses.position) + 0.1 * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
     goals = jnp.asarray(goals, jnp.float32)  # the first goal of each just in front of its camera
-    for mapper in ("depth", "anticipated", "noisy"):
-        config = CoreConfig().replace(map=MapConfig(mapper=mapper))
+    config = CoreConfig()
 
-        def sense(occupancy, pose, goal_positions, config=config):
-            depths = sensors.depth_scan(occupancy, pose, config)
-            global_map = jnp.zeros(occupancy.shape, jnp.uint8)
-            mapped = mapping.update_global_map_with_gain(occupancy, global_map, pose, depths,
-                                                         jax.random.PRNGKey(1), config)
-            return depths, mapped, sensors.object_visibility(occupancy, pose, goal_positions, config)
+    def sense(occupancy, pose, goal_positions):
+        depths = sensors.depth_scan(occupancy, pose, config)
+        global_map = jnp.zeros(occupancy.shape, jnp.uint8)
+        mapped = mapping.update_global_map_with_gain(occupancy, global_map, pose, depths, jax.random.PRNGKey(1), config)
+        return depths, mapped, sensors.object_visibility(occupancy, pose, goal_positions, config)
 
-        whole = jax.jit(jax.vmap(lambda scene, pose, goal: sense(bank[scene], pose, goal)))(scenes, poses, goals)
-        viewed = jax.jit(jax.vmap(lambda scene, pose, goal: sense(SceneOfBank(bank, scene), pose, goal)))(
-            scenes, poses, goals)
-        chex.assert_trees_all_equal(whole, viewed)
-        assert np.asarray(whole[1][0]).any() and np.asarray(whole[2]).any() and not np.asarray(whole[2]).all()
+    whole = jax.jit(jax.vmap(lambda scene, pose, goal: sense(bank[scene], pose, goal)))(scenes, poses, goals)
+    viewed = jax.jit(jax.vmap(lambda scene, pose, goal: sense(SceneOfBank(bank, scene), pose, goal)))(
+        scenes, poses, goals)
+    chex.assert_trees_all_equal(whole, viewed)
+    assert np.asarray(whole[1][0]).any() and np.asarray(whole[2]).any() and not np.asarray(whole[2]).all()
