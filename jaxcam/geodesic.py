@@ -459,7 +459,7 @@ def active_only(function, inactive, carried: int = 0):
         def run_chunk(index, result):
             slots = lax.dynamic_slice_in_dim(order, index * chunk, chunk)
             valid = index * chunk + jnp.arange(chunk, dtype=jnp.int32) < count
-            inputs = (*result[:carried], *args[carried:])
+            inputs = (*(result[:carried] if carried else ()), *args[carried:])  # any result's structure when 0
             computed = jax.vmap(function)(*(jnp.take(value, slots, axis=0, mode="clip") for value in inputs))
             slots = jnp.where(valid, slots, axis_size)  # spare slots write nowhere
             return jax.tree_util.tree_map(lambda kept, value: kept.at[slots].set(value, mode="drop"), result, computed)
