@@ -25,8 +25,13 @@ states of a 24-step rollout, and adds ``by_part`` rows: each operation counted t
 its stack runs in (the outermost of the heuristic module, the planner, the depth scan, goal visibility,
 the mapper, the observation crop and the move; else the innermost jaxcam file: the env's own
 bookkeeping, the buckets' concatenation), whatever shared kernel (geodesic.py, grid.py) it calls.
-Its milliseconds are per env-step (summed over the CPU's threads). Appends to ``benchmarks/results/profile.md`` and
-``profile.jsonl``.
+Its milliseconds are per env-step (summed over the CPU's threads).
+
+On a GPU, XLA runs the kernels between loops and branches from command buffers (CUDA graphs), and the trace
+names each such kernel by its buffer, ``command_buffer_N``, with no source: they read as ``unknown``. To see
+every kernel's source, profile with the buffers off (``XLA_FLAGS=--xla_gpu_enable_command_buffer=``), a
+program that launches its kernels one by one and so runs a little differently. Appends to
+``benchmarks/results/profile.md`` and ``profile.jsonl``.
 """
 
 from __future__ import annotations
@@ -55,7 +60,9 @@ STEP_PARTS = (("heuristic.py", None, "heuristic module"), ("incremental.py", Non
               ("mapping.py", "network_crop", "observation crop"), ("mapping.py", None, "mapper + registration"),
               ("kinematics.py", None, "move (kinematics)"),
               ("embodiment.py", None, "move (kinematics)"))
-CONTROL_FLOW = ("while", "conditional", "call", "command_buffer")  # time of their bodies, counted there
+# Loops and branches: the time of their bodies, counted there. (Not a GPU's command buffers: the kernels XLA runs
+# from one are named by it in the trace, ``command_buffer_N``, so their time is counted under that name.)
+CONTROL_FLOW = ("while", "conditional", "call")
 
 def operation_times(trace_directory: Path) -> collections.Counter:
     """Microseconds per HLO operation in the newest Perfetto trace under ``trace_directory``."""

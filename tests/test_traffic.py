@@ -79,3 +79,23 @@ def test_a_gather_of_a_gathered_grid_reads_the_cells_it_picks():
 
     moved = compiled_traffic(jax.jit(jax.vmap(blocked, in_axes=(None, 0, 0))), (bank, episodes, corners)).total
     assert moved < 4 * 1024  # the 4 x 49 cells and their indices
+
+
+def test_a_profile_counts_kernels_run_from_a_gpu_command_buffer_and_leaves_loops_out(tmp_path):
+    """A GPU trace names the kernels run from a command buffer by the buffer (``command_buffer_N``): they are
+    the step's kernels and count; a loop's own span holds its body's kernels and does not."""
+    import gzip
+    import json
+
+    from benchmarks.profile import operation_times
+
+    events = [{"ph": "X", "dur": 5.0, "args": {"hlo_op": "command_buffer_12"}},
+              {"ph": "X", "dur": 7.0, "args": {"hlo_op": "while.3"}},
+              {"ph": "X", "dur": 2.0, "args": {"hlo_op": "loop_add_fusion.1"}},
+              {"ph": "X", "dur": 1.0, "args": {"hlo_op": "loop_add_fusion.1"}},
+              {"ph": "i", "dur": 9.0, "args": {"hlo_op": "command_buffer_12"}}]
+    path = tmp_path / "plugins" / "profile" / "run" / "host.trace.json.gz"
+    path.parent.mkdir(parents=True)
+    with gzip.open(path, "wt") as handle:
+        json.dump({"traceEvents": events}, handle)
+    assert operation_times(tmp_path) == {"command_buffer_12": 5.0, "loop_add_fusion.1": 3.0}
