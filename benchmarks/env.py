@@ -30,6 +30,11 @@ counts, and ``traffic_bound_steps_per_second`` is the ceiling that makes.
 beside the incremental one on the 2x coarser planning grid (``AgentConfig.planner``,
 ``planning_stride``).
 
+``--sweep-kernels xla pallas`` times the step once per ``geodesic.SweepLayout.sweep_kernel`` in the same run: the
+planner's sweep round as XLA loops over blocks of lines, or as two Pallas kernels that each run a grid's two sweeps
+along its lines in one program (written for a GPU, where Triton compiles them; on a CPU Pallas interprets them,
+slowly).
+
 ``--devices 1 2`` times the step on one device and with the envs spread over two, each device stepping its
 own share alone (``jaxcam.distributed.PerDeviceEnv``, as training and evaluation do with a mesh). On a CPU
 each core becomes a device only with ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` set before the
@@ -45,6 +50,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import itertools
 
 import jax
 import numpy as np
@@ -128,14 +134,24 @@ def rollout_function(step, steps: int):
     return rollout
 
 
-def chunk_setting(active_chunks: int | None):
-    """(context manager, variant suffix): trace inside it with ``active_chunks`` in place of the backend's
-    ``SweepLayout.active_chunks`` (None: the backend's layout, no suffix)."""
-    if active_chunks is None:
+def chunk_setting(active_chunks: int | None, sweep_kernel: str | None = None):
+    """(context manager, variant suffix): trace inside it with ``active_chunks`` and ``sweep_kernel`` in place of
+    the backend's ``SweepLayout.active_chunks`` and ``sweep_kernel`` (None: the backend's, no suffix)."""
+    changes, labels = {}, []
+    if active_chunks is not None:
+        changes["active_chunks"] = active_chunks
+        label = ("nothing left out" if active_chunks == 0
+                 else f"skips in {active_chunks} chunk{'s' * (active_chunks > 1)}")
+        labels.append(f"{label} (active_chunks={active_chunks})")
+    if sweep_kernel is not None:
+        changes["sweep_kernel"] = sweep_kernel
+        if sweep_kernel == "pallas":  # the kernel takes vmap's batch-first layout (the CPU's is batch-minor)
+            changes["batch_minor"] = False
+        labels.append(f"sweep kernel {sweep_kernel}")
+    if not changes:
         return contextlib.nullcontext(), ""
-    layout = dataclasses.replace(geodesic.sweep_layout(), active_chunks=active_chunks)
-    label = "nothing left out" if active_chunks == 0 else f"skips in {active_chunks} chunk{'s' * (active_chunks > 1)}"
-    return geodesic.layout_override(layout), f", {label} (active_chunks={active_chunks})"
+    layout = dataclasses.replace(geodesic.sweep_layout(), **changes)
+    return geodesic.layout_override(layout), "".join(f", {label}" for label in labels)
 
 
 def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num_buckets: int = 1, numpy_rate=None,
@@ -208,6 +224,10 @@ def main(argv=None):
     parser.add_argument("--active-chunks", type=int, nargs="+", default=None,
                         help="geodesic.SweepLayout.active_chunks values to time, each in the same run (0: nothing "
                              "left out; default the backend's layout)")
+    parser.add_argument("--sweep-kernels", nargs="+", choices=("xla", "pallas"), default=None,
+                        help="geodesic.SweepLayout.sweep_kernel values to time, each in the same run (xla: the "
+                             "sweeps as XLA loops over blocks of lines; pallas: a round as two Pallas kernels, for a "
+                             "GPU: off one it runs in Pallas's interpreter; default the backend's layout)")
     parser.add_argument("--devices", type=int, nargs="+", default=[1],
                         help="devices to spread the envs over, each in the same run (default 1; on a CPU set "
                              "XLA_FLAGS=--xla_force_host_platform_device_count=N first)")
@@ -238,9 +258,10 @@ def main(argv=None):
         for num_envs in arguments.batches:
             for num_buckets in arguments.num_buckets:
                 for agent in agents.values():
-                    for active_chunks in arguments.active_chunks or [None]:
+                    for active_chunks, sweep_kernel in itertools.product(arguments.active_chunks or [None],
+                                                                         arguments.sweep_kernels or [None]):
                         for devices in arguments.devices:
-                            setting, suffix = chunk_setting(active_chunks)
+                            setting, suffix = chunk_setting(active_chunks, sweep_kernel)
                             with setting:  # the step is traced, compiled and timed inside it
                                 bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets,
                                           numpy_rate, arguments.bandwidth, suffix, devices)

@@ -9,7 +9,8 @@ here computes exactly.
 One kernel per job, the fastest measured at the sizes jaxcam runs, on the CPU and on an H100
 (docs/design/geodesic.md): directional Gauss-Seidel sweeps for the full grid (``distance_field``,
 ``relax_cells``; ``relax_unsettled_cells`` leaves out the fields a round would not change), laid out
-per backend by ``sweep_layout``; synchronous relaxations on growing
+per backend by ``sweep_layout`` (XLA loops over blocks of lines, or a round as two Pallas kernels:
+``SweepLayout.sweep_kernel``); synchronous relaxations on growing
 squares in int16 fixed point for the bounded window (``bounded_distance_field``; float32 only
 past the int16 range). The kernels that lost (Jacobi and the log-depth "lines" transform on
 the full grid; float32 and full-window relaxations for the window) are gone; their figures
@@ -28,6 +29,8 @@ import math
 import jax
 import jax.numpy as jnp
 from jax import lax
+from jax.experimental import pallas as pl
+from jax.experimental.pallas import triton as plt
 
 from jaxcam.grid import inflate_obstacles, inflation_offsets
 from jaxcam.kinematics import FORWARD, TURN_LEFT, TURN_RIGHT, is_clear_segment
@@ -270,9 +273,21 @@ class SweepLayout:
     # Chunks ``active_only`` splits a vmapped batch into, running only those that hold an active member (the
     # unsettled builds' sweep, the heuristic's wavefront); 0: every member always (nothing left out).
     active_chunks: int = 0
+    # "xla": the sweeps as XLA loops over blocks of lines (the fields above); "pallas": a ``relax_cells`` round as
+    # two Pallas kernels, the rows' two sweeps in one and the columns' in the other (``_pallas_round``; the other
+    # fields are then unused by it). The same values either way.
+    sweep_kernel: str = "xla"
+
+    def __post_init__(self):
+        if self.sweep_kernel not in ("xla", "pallas"):
+            raise ValueError(f"sweep_kernel must be 'xla' or 'pallas', got {self.sweep_kernel!r}")
+        if self.sweep_kernel == "pallas" and self.batch_minor:
+            raise ValueError("the pallas sweep kernel takes vmap's batch-first layout; use batch_minor=False")
 
     def label(self) -> str:
         """How benchmark rows name it."""
+        if self.sweep_kernel == "pallas":
+            return "sweep kernel=pallas" + (f" chunks={self.active_chunks}" if self.active_chunks else "")
         return (f"sweep unroll={self.rows_per_iteration}" + (" transposed" if self.transposed_columns else "")
                 + (" costs" if self.precomputed_costs else "")
                 + (f" chunks={self.active_chunks}" if self.active_chunks else ""))
@@ -374,8 +389,91 @@ def initial_cells(free, sources) -> jax.Array:
 
 
 def _relax_rounds(distance, free, rounds: int, layout: SweepLayout):
+    if layout.sweep_kernel == "pallas":
+        bits = _pallas_step_grids(free)
+        return lax.fori_loop(0, rounds, lambda _, value: _pallas_round(value, bits), distance)
     grids = _sweep_grids(free, layout)
     return lax.fori_loop(0, rounds, lambda _, value: _sweep_round(value, grids, layout), distance)
+
+
+# The Pallas round: each of its two kernels runs one grid's two sweeps along its rows (down then up) as a loop over
+# the lines inside one program, so a round is two kernel launches where the XLA loops launch a few kernels per block
+# of lines (on a GPU each pays a latency that dwarfs a block's work: docs/design/performance.md). A line is held
+# padded to a power of two of lanes (Triton's block sizes) plus one cell of +inf on either side, so the diagonal
+# neighbours of the previous line are plain reads at offsets 0 and 2, and the kernel runs the same on the CPU in
+# Pallas's interpreter.
+
+
+def _lanes(length: int) -> int:
+    return 1 << max(0, (length - 1).bit_length())
+
+
+def _pad_lines(grid: jax.Array, value) -> jax.Array:
+    """grid[L, W] -> [L, lanes(W) + 2]: one cell of ``value`` before each line, the rest after it."""
+    return jnp.pad(grid, ((0, 0), (1, _lanes(grid.shape[1]) + 1 - grid.shape[1])), constant_values=value)
+
+
+def _pallas_step_grids(free: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The packed step grid (``_step_bits``) padded for the row kernel, and its transpose padded for the column
+    kernel: made once per ``relax_cells`` call, read by each of its rounds."""
+    bits = _step_bits(free)
+    return _pad_lines(bits, 0), _pad_lines(jnp.swapaxes(bits, 0, 1), 0)
+
+
+def _line_sweeps_kernel(bits_ref, distance_ref, out_ref, *, lanes: int, bit_pairs, barrier: bool):
+    """Down then up along the lines (axis 0) of one padded grid: ``_sweep``'s two line sweeps, the same
+    operations in the same order, each line from the previous one as updated. ``out_ref`` is ``distance_ref``'s
+    buffer (aliased), so it holds the pads and the lines not yet reached; only it is read."""
+    del distance_ref  # the same buffer as out_ref
+    count = out_ref.shape[0]
+    middle, low_side, high_side = pl.ds(1, lanes), pl.ds(0, lanes), pl.ds(2, lanes)
+
+    def relax(line, previous_line, previous, low_bit, high_bit):
+        if barrier:  # the previous line's cells, stored by other threads, are read at offsets below
+            plt.debug_barrier()
+        line_bits = bits_ref[line, middle].astype(jnp.int32)
+        from_low = jnp.where((line_bits & low_bit) != 0, out_ref[previous_line, low_side] + jnp.float32(SQRT2), INF)
+        from_high = jnp.where((line_bits & high_bit) != 0, out_ref[previous_line, high_side] + jnp.float32(SQRT2),
+                              INF)
+        best = jnp.minimum(jnp.minimum(out_ref[line, middle], previous + 1.0), jnp.minimum(from_low, from_high))
+        value = jnp.where((line_bits & _FREE_BIT) != 0, best, INF)
+        out_ref[line, middle] = value
+        return value
+
+    (down_low, down_high), (up_low, up_high) = bit_pairs
+    last = lax.fori_loop(1, count, lambda line, previous: relax(line, line - 1, previous, down_low, down_high),
+                         out_ref[0, middle])
+    lax.fori_loop(1, count, lambda step, previous: relax(count - 1 - step, count - step, previous, up_low, up_high),
+                  last)
+
+
+def _compiles_pallas_for_gpu() -> bool:
+    """Whether the Pallas kernels are traced for Triton (a GPU), else for Pallas's interpreter."""
+    return jax.default_backend() == "gpu"
+
+
+def _line_sweeps(padded: jax.Array, bits: jax.Array, sweeps) -> jax.Array:
+    """``_line_sweeps_kernel`` as a Pallas call on one padded grid, updated in place (vmap adds the batch as the
+    call's grid); in Pallas's interpreter off a GPU."""
+    lanes = padded.shape[1] - 2
+    bit_pairs = tuple(tuple(_DIAGONAL_BITS[direction] for direction in _SWEEP_DIAGONALS[sweep]) for sweep in sweeps)
+    on_gpu = _compiles_pallas_for_gpu()
+    kernel = functools.partial(_line_sweeps_kernel, lanes=lanes, bit_pairs=bit_pairs, barrier=on_gpu)
+    return pl.pallas_call(
+        kernel, out_shape=jax.ShapeDtypeStruct(padded.shape, padded.dtype), input_output_aliases={1: 0},
+        interpret=not on_gpu,
+        compiler_params=plt.CompilerParams(num_warps=max(1, min(8, lanes // 128)), num_stages=1) if on_gpu else None,
+    )(bits, padded)
+
+
+def _pallas_round(distance: jax.Array, bits: tuple[jax.Array, jax.Array]) -> jax.Array:
+    """One round (down, up, right, left) of one grid [H, W] by the Pallas kernels; ``bits``:
+    ``_pallas_step_grids``."""
+    rows, columns = distance.shape
+    row_bits, column_bits = bits
+    lines = _line_sweeps(_pad_lines(distance, INF), row_bits, ((0, False), (0, True)))[:, 1:columns + 1]
+    transposed = _pad_lines(jnp.swapaxes(lines, 0, 1), INF)
+    return jnp.swapaxes(_line_sweeps(transposed, column_bits, ((1, False), (1, True)))[:, 1:rows + 1], 0, 1)
 
 
 def _rounds_kernel(distance_cells, free, rounds: int, masked: bool = False):

@@ -101,6 +101,8 @@ LAYOUTS = {
     # blocks (0.5 s for 2, 1 s for 4), and the unsettled kernel's tests compile a dozen; the [gpu] cases test
     # the 8-line values.
     "gpu chunks": dataclasses.replace(geodesic.backend_sweep_layout("gpu"), rows_per_iteration=2, active_chunks=2),
+    # The round as two Pallas kernels (in Pallas's interpreter here; Triton on a GPU), nothing left out as on the GPU.
+    "pallas": dataclasses.replace(geodesic.backend_sweep_layout("gpu"), sweep_kernel="pallas"),
 }
 BACKEND_LAYOUTS = ("cpu", "gpu")
 # Chunks in both layouts (batch-minor, batch-major); "every member" is the GPU's way (nothing left out).
@@ -203,7 +205,7 @@ def test_relax_cells_many_rounds_in_one_call_reach_the_field(layout):
     np.testing.assert_array_equal(np.asarray(jitted_relax(layout, 1)(relaxed, free)), np.asarray(relaxed))
 
 
-@pytest.mark.parametrize("layout", ["gpu", "blocks of 2", "blocks of 5",
+@pytest.mark.parametrize("layout", ["gpu", "blocks of 2", "blocks of 5", "pallas",
                                     pytest.param("blocks of 64", marks=pytest.mark.slow)])
 def test_row_blocks_give_the_same_values(layout):
     # Blocks only regroup the row updates; 5 does not divide the 15 rows, 64 exceeds them.
@@ -232,7 +234,7 @@ def test_the_backend_layouts_take_both_ways_through_the_unsettled_kernel():
     assert LAYOUTS["gpu chunks"].transposed_columns
 
 
-@pytest.mark.parametrize("layout", (*BACKEND_CHUNKS, "every member"))
+@pytest.mark.parametrize("layout", (*BACKEND_CHUNKS, "every member", "pallas"))
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([1, 5, 9]), share=st.sampled_from([0.0, 0.5, 1.0]))
 @example(seed=0, batch=5, share=0.5)
@@ -277,6 +279,42 @@ def test_a_settled_field_stays_a_fixed_point_when_cells_are_lost(layout):
     # A free set that gained cells is not covered: a round there lowers the new cells.
     assert np.any(np.asarray(jitted_relax(layout, 1)(np.where(fewer, settled, np.inf), free))[free & ~fewer]
                   < np.inf)
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), rows=st.integers(1, 20), columns=st.integers(1, 20),
+       rounds=st.integers(1, 3))
+@example(seed=1, rows=1, columns=9, rounds=1)
+@example(seed=2, rows=12, columns=1, rounds=1)
+def test_the_pallas_round_gives_the_xla_sweeps_values_bit_for_bit(seed, rows, columns, rounds):
+    # Any shape: a width that is not a power of two leaves padded lanes, one line has nothing to sweep. Against
+    # the CPU's layout, which compiles fastest (every XLA layout gives the same values: the tests above).
+    free, sources = random_grid(seed, (rows, columns), 0.3, 2)
+    start = geodesic.initial_cells(free, sources)
+    with geodesic.layout_override(LAYOUTS["cpu"]):
+        xla = jax.jit(lambda distance, free: geodesic.relax_cells(distance, free, rounds))(start, free)
+    with geodesic.layout_override(LAYOUTS["pallas"]):
+        pallas = jax.jit(lambda distance, free: geodesic.relax_cells(distance, free, rounds))(start, free)
+    np.testing.assert_array_equal(np.asarray(pallas), np.asarray(xla))
+
+
+def test_the_pallas_round_lowers_for_a_gpu_as_two_triton_kernels():
+    # Lowered for CUDA on any machine: Pallas's Triton lowering (block sizes, the barrier, the aliased grid) is
+    # checked here; what Triton itself makes of it only a GPU can say.
+    free = np.ones((3, 20, 13), bool)
+    start = np.full(free.shape, np.inf, np.float32)
+    relax = jax.jit(jax.vmap(lambda distance, free: geodesic.relax_cells(distance, free, 1)))
+    with mock.patch.object(geodesic, "_compiles_pallas_for_gpu", lambda: True), \
+            geodesic.layout_override(LAYOUTS["pallas"]):
+        text = relax.trace(start, free).lower(lowering_platforms=("cuda",)).as_text()
+    assert text.count("__gpu$xla.gpu.triton") == 2 and "num_warps" in text
+
+
+def test_a_layout_names_its_kernel_and_the_pallas_kernel_needs_the_batch_first():
+    with pytest.raises(ValueError, match="sweep_kernel"):
+        dataclasses.replace(geodesic.backend_sweep_layout("gpu"), sweep_kernel="cuda")
+    with pytest.raises(ValueError, match="batch"):
+        dataclasses.replace(geodesic.backend_sweep_layout("cpu"), sweep_kernel="pallas")
 
 
 def test_relax_cells_rejects_bad_rounds():

@@ -73,6 +73,11 @@ def test_chunk_setting_traces_the_step_in_the_named_chunks_and_labels_the_row():
     assert geodesic.sweep_layout() == backend  # restored after the row
     assert "nothing left out" in suffix and "active_chunks=0" in suffix
     assert chunk_setting(4)[1] == ", skips in 4 chunks (active_chunks=4)"
+    setting, suffix = chunk_setting(None, "pallas")
+    with setting:
+        assert geodesic.sweep_layout().sweep_kernel == "pallas" and not geodesic.sweep_layout().batch_minor
+        assert geodesic.sweep_layout().active_chunks == backend.active_chunks
+    assert suffix == ", sweep kernel pallas" and geodesic.sweep_layout() == backend
     with pytest.raises(SystemExit) as error:  # argparse's exit code 2, before anything is built
         main(["--active-chunks", "-1"])
     assert error.value.code == 2
