@@ -2,7 +2,7 @@
 # Everything this project measures on the GPU, in as few device calls as possible (device time is scarce).
 # Run from the repository root on the device machine:
 #     bash experiments/gpu_session.sh [STAGE...]   stages: bench benchplanner benchlayouts benchtrain benchbuckets
-#     graphs stepcost chunks benchbuckettrain bucketcurve tables large headroom benchseeds benchmjx robustness train benche2e
+#     graphs pallas stepcost chunks benchbuckettrain bucketcurve tables large headroom benchseeds benchmjx robustness train benche2e
 #     e2e tableb
 #     (default: bench benchplanner benchtrain tables train)
 # Each stage has a time limit (BENCH_LIMIT, TABLE_LIMIT, TRANSFER_LIMIT, TRAIN_LIMIT seconds) and writes as it
@@ -138,6 +138,18 @@ run_stage() {
         stage "${BENCH_LIMIT:-300}" env XLA_FLAGS="$flags" python -m benchmarks.env --family houseexpo --split train \
           --num-scenes 0 --no-baseline --batches ${GRAPHS_BATCHES:-4096} --steps 32 --num-buckets 3 --planners incremental:2
       done ;;
+    pallas)
+      # Issue 27: the planner's sweep round as two Pallas kernels (docs/design/geodesic.md, "A round as two Pallas
+      # kernels"). First its tests on this GPU, where the kernel is compiled by Triton rather than interpreted (a
+      # minute), then the step with it against the XLA sweeps in one run, PALLAS_BATCHES (default 4096) envs each,
+      # then (PALLAS_PROFILE=1, the default) the default step's profile with XLA's command buffers off, so that every
+      # kernel keeps its source (RESULTS "Still to run" 21).
+      stage "${BENCH_LIMIT:-120}" python -m pytest -q -p no:cacheprovider tests/test_geodesic.py -k "pallas or row_blocks"
+      stage "${BENCH_LIMIT:-420}" python -m benchmarks.env --family houseexpo --split train --num-scenes 0 --no-baseline \
+        --batches ${PALLAS_BATCHES:-4096} --steps 32 --num-buckets 3 --planners incremental:2 --sweep-kernels xla pallas
+      [ "${PALLAS_PROFILE:-1}" = 1 ] && stage "${BENCH_LIMIT:-200}" env XLA_FLAGS=--xla_gpu_enable_command_buffer= \
+        python -m benchmarks.profile --env-step --num-envs 256 --num-steps 8 --num-buckets 3 --family houseexpo \
+        --split train --top 40 ;;
     stepcost)
       # Issue 27: the incremental planner against today's exact one in the same calls: the full step on the houseexpo
       # train bank (target >= 1 M env-steps/s at 4,096 envs; the GPU's own bytes per env-step beside the traffic
