@@ -48,6 +48,7 @@ wavefront run in (0 leaves nothing out). The default times the backend's own lay
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import dataclasses
 import itertools
@@ -56,7 +57,7 @@ import jax
 import numpy as np
 
 from benchmarks.harness import ResultWriter, bytes_accessed, device_memory_bytes, keeping_rows, time_compiled
-from benchmarks.traffic import compiled_traffic
+from benchmarks.traffic import chunk_loop_trips, traffic
 from jaxcam import buckets, distributed, geodesic
 from jaxcam.agents import PlannerCameraEnv
 from jaxcam.config import PLANNERS, AgentConfig
@@ -65,7 +66,8 @@ from jaxcam.registry import make
 
 COLUMNS = ["benchmark", "variant", "num_envs", "grid", "num_buckets", "cells_per_env", "steps_per_second",
            "us_per_env_step", "compile_seconds", "device_memory_mb", "speedup_vs_numpy", "bytes_per_env_step",
-           "bandwidth_bound_steps_per_second", "traffic_per_env_step", "traffic_bound_steps_per_second"]
+           "bandwidth_bound_steps_per_second", "traffic_per_env_step", "traffic_bound_steps_per_second",
+           "measured_traffic_per_env_step"]
 H100_BANDWIDTH = 3.35e12  # bytes/s of an H100 SXM's HBM3 (NVIDIA's data sheet)
 
 
@@ -154,8 +156,22 @@ def chunk_setting(active_chunks: int | None, sweep_kernel: str | None = None):
     return geodesic.layout_override(layout), "".join(f", {label}" for label in labels)
 
 
+def measured_chunks(rollout, arguments) -> dict:
+    """{(site, carry): [chunks run at each call]} of ``geodesic.active_only``'s chunk loops over one run of
+    ``rollout`` (traced here, with ``geodesic.recording_chunks``)."""
+    records = collections.defaultdict(list)
+
+    def record(site, carry, chunks):
+        records[(site, carry)].append(int(chunks))
+
+    with geodesic.recording_chunks(record):
+        jax.block_until_ready(jax.jit(rollout)(*arguments))
+    return dict(records)
+
+
 def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num_buckets: int = 1, numpy_rate=None,
-              bandwidth: float = H100_BANDWIDTH, variant_suffix: str = "", devices: int = 1):
+              bandwidth: float = H100_BANDWIDTH, variant_suffix: str = "", devices: int = 1,
+              measure_chunks: bool = False):
     camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
     env, bucket_params = bucketed(wrapped, params, num_buckets, num_envs, devices)
     carry = initial_carry(env, camera, bucket_params, num_envs)
@@ -169,8 +185,17 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     envs_per_device = num_envs // devices
     bytes_per_env = None if step_bytes is None else step_bytes / envs_per_device
     # The step as the rollout's scan runs it (its state updated in place): benchmarks.traffic.
-    traffic = compiled_traffic(jax.jit(step, donate_argnums=(1,)), (bucket_params, carry, jax.random.PRNGKey(1)))
-    traffic_per_env = traffic.total / envs_per_device
+    step_text = jax.jit(step, donate_argnums=(1,)).lower(bucket_params, carry,
+                                                         jax.random.PRNGKey(1)).compile().as_text()
+    traffic_per_env = traffic(step_text).total / envs_per_device
+    measured = None
+    if measure_chunks:  # the skips' loops at the chunks they ran in a rollout, not once each
+        records = measured_chunks(rollout_function(step, steps), (bucket_params, carry, jax.random.PRNGKey(1)))
+        trips, unmatched = chunk_loop_trips(step_text, records)
+        if unmatched:
+            print(f"warning: {unmatched} loop(s) of unknown trip count not matched to a recorded chunk loop; "
+                  "they count once")
+        measured = traffic(step_text, trips).total / envs_per_device
     cells = sum(count * p.scenes.shape[0] * p.scenes.shape[1] for count, p in zip(env.num_envs, bucket_params,
                                                                                   strict=True)) / num_envs
     on_devices = f", on {devices} {jax.devices()[0].platform} devices, each its share" if devices > 1 else ""
@@ -180,7 +205,8 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
                compile_seconds=compile_seconds, device_memory_mb=None if memory is None else memory / 2**20,
                speedup_vs_numpy=None if numpy_rate is None else rate / numpy_rate, bytes_per_env_step=bytes_per_env,
                bandwidth_bound_steps_per_second=None if bytes_per_env is None else bandwidth / bytes_per_env,
-               traffic_per_env_step=traffic_per_env, traffic_bound_steps_per_second=bandwidth / traffic_per_env)
+               traffic_per_env_step=traffic_per_env, traffic_bound_steps_per_second=bandwidth / traffic_per_env,
+               measured_traffic_per_env_step=measured)
     return rate
 
 
@@ -228,6 +254,10 @@ def main(argv=None):
                         help="geodesic.SweepLayout.sweep_kernel values to time, each in the same run (xla: the "
                              "sweeps as XLA loops over blocks of lines; pallas: a round as two Pallas kernels, for a "
                              "GPU: off one it runs in Pallas's interpreter; default the backend's layout)")
+    parser.add_argument("--measured-chunks", action="store_true",
+                        help="add measured_traffic_per_env_step: the traffic with the skips' chunk loops counted at "
+                             "the chunks they ran in a rollout of --steps steps (traffic_per_env_step counts each "
+                             "once); one more compile per row")
     parser.add_argument("--devices", type=int, nargs="+", default=[1],
                         help="devices to spread the envs over, each in the same run (default 1; on a CPU set "
                              "XLA_FLAGS=--xla_force_host_platform_device_count=N first)")
@@ -264,7 +294,8 @@ def main(argv=None):
                             setting, suffix = chunk_setting(active_chunks, sweep_kernel)
                             with setting:  # the step is traced, compiled and timed inside it
                                 bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets,
-                                          numpy_rate, arguments.bandwidth, suffix, devices)
+                                          numpy_rate, arguments.bandwidth, suffix, devices,
+                                          arguments.measured_chunks)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
 

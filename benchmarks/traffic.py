@@ -30,6 +30,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from jaxcam.geodesic import is_caller_frame
+
 _DTYPE_BYTES = {"pred": 1, "s8": 1, "u8": 1, "s16": 2, "u16": 2, "f16": 2, "bf16": 2, "s32": 4, "u32": 4,
                 "f32": 4, "s64": 8, "u64": 8, "f64": 8, "c64": 8, "c128": 16, "token": 0}
 _ARRAY = re.compile(r"\b(pred|s8|u8|s16|u16|f16|bf16|s32|u32|f32|s64|u64|f64|c64|c128)\[([0-9,]*)\]")
@@ -202,10 +204,12 @@ class Traffic:
     unknown_trip_counts: int = 0
 
 
-def traffic(hlo_text: str) -> Traffic:
-    """The memory traffic of a compiled module (module docstring)."""
+def traffic(hlo_text: str, unknown_trips: dict[str, float] | None = None) -> Traffic:
+    """The memory traffic of a compiled module (module docstring). A ``while`` whose trip count XLA does not
+    know counts once, or ``unknown_trips[its name]`` times (``chunk_loop_trips``: measured means)."""
     computations = parse_module(hlo_text)
     result = Traffic()
+    unknown_trips = unknown_trips or {}
 
     def operand_bytes(computation: Computation, instruction: Instruction) -> int:
         return sum(computation.instructions[name].bytes for name in instruction.operands
@@ -220,7 +224,7 @@ def traffic(hlo_text: str) -> Traffic:
                 trips = re.search(r'"known_trip_count":\{"n":"(\d+)"\}', instruction.attributes)
                 if trips is None:
                     result.unknown_trip_counts += 1
-                count = int(trips.group(1)) if trips else 1
+                count = int(trips.group(1)) if trips else unknown_trips.get(instruction.name, 1)
                 walk(computations[instruction.attribute("body")], times * count)
                 walk(computations[instruction.attribute("condition")], times * (count + 1))
                 continue
@@ -253,6 +257,37 @@ def traffic(hlo_text: str) -> Traffic:
     entry = next(computation for computation in computations.values() if computation.entry)
     walk(entry, 1.0)
     return result
+
+
+_HLO_DTYPES = {"float32": "f32", "bool": "pred", "int32": "s32", "uint8": "u8", "int16": "s16", "int8": "s8",
+               "uint32": "u32", "float16": "f16", "bfloat16": "bf16"}
+
+
+def chunk_loop_trips(hlo_text: str, records: dict) -> tuple[dict[str, float], int]:
+    """({while name: mean trips}, loops unmatched) for the chunk loops of ``geodesic.active_only``, whose trip count
+    is the chunks that hold an active member. ``records``: {(site, (dtype, shape)): [chunks of each call]}, as
+    ``geodesic.recording_chunks`` reports them over a rollout. A loop of unknown trip count is matched to a record
+    by its caller's "file:line" (``geodesic.is_caller_frame``) and its first carried array."""
+    computations = parse_module(hlo_text)
+    stacks = hlo_stacks(hlo_text)
+    means = {(site, _HLO_DTYPES.get(dtype, dtype), tuple(shape)): sum(counts) / len(counts)
+             for (site, (dtype, shape)), counts in records.items() if counts}
+    trips, unmatched = {}, 0
+    for computation in computations.values():
+        for instruction in computation.instructions.values():
+            if instruction.opcode != "while" or '"known_trip_count"' in instruction.attributes:
+                continue
+            chain = stacks.get(instruction.name, ("", []))[1]
+            callers = [text.split(" ")[0] for path, text in chain if is_caller_frame(path)]
+            carried = [(dtype, tuple(int(size) for size in dims.split(",") if size))
+                       for dtype, dims in _ARRAY.findall(instruction.shape)]
+            found = [mean for (site, dtype, shape), mean in means.items()
+                     if callers and site == callers[0] and (dtype, shape) in carried]
+            if len(found) == 1:
+                trips[instruction.name] = found[0]
+            else:
+                unmatched += 1
+    return trips, unmatched
 
 
 def compiled_traffic(jitted, arguments) -> Traffic:

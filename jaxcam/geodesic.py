@@ -25,6 +25,8 @@ import contextlib
 import dataclasses
 import functools
 import math
+import pathlib
+import traceback
 
 import jax
 import jax.numpy as jnp
@@ -511,6 +513,41 @@ def active_chunk_size(batch_size: int) -> int:
     return -(-batch_size // max(1, sweep_layout().active_chunks))
 
 
+_CHUNK_RECORDERS: list = []
+
+
+@contextlib.contextmanager
+def recording_chunks(record):
+    """Trace ``active_only``'s chunk loops with a host callback: each call of a traced loop calls
+    ``record(site, carry, chunks)`` with ``site`` the "file:line" of its caller (``is_caller_frame``), ``carry`` the
+    (dtype name, shape) of the loop's first carried array, and ``chunks`` the chunks it runs that call. For
+    ``benchmarks.env --measured-chunks``, which reads how many chunks the skips run in a rollout; the values
+    are unchanged."""
+    _CHUNK_RECORDERS.append(record)
+    try:
+        yield
+    finally:
+        _CHUNK_RECORDERS.pop()
+
+
+def is_caller_frame(path: str) -> bool:
+    """Whether a stack frame's file is a caller of this module's loops as ``recording_chunks`` names them: jaxcam
+    outside this module, or a file that is not an installed package, the standard library (jax, contextlib) or a
+    frozen module (a test, a script)."""
+    path = path.replace("\\", "/")
+    if path.endswith("/jaxcam/geodesic.py"):
+        return False
+    return "/jaxcam/" in path or not ("/site-packages/" in path or "/lib/python3" in path or path.startswith("<"))
+
+
+def _caller_site() -> str:
+    """"file:line" of the innermost caller frame (``is_caller_frame``) on the stack that is tracing."""
+    for frame in reversed(traceback.extract_stack()):
+        if is_caller_frame(frame.filename):
+            return f"{pathlib.PurePath(frame.filename).name}:{frame.lineno}"
+    return "?"
+
+
 def active_only(function, inactive, carried: int = 0):
     """``(*args, active) -> function(*args)`` where ``active`` (a bool), ``inactive(*args)`` where not,
     for a ``function`` too costly to run for every member of a vmapped batch.
@@ -553,6 +590,10 @@ def active_only(function, inactive, carried: int = 0):
         order = jnp.argsort(~active, stable=True).astype(jnp.int32)
         order = jnp.concatenate([order, jnp.full(chunk * chunks - axis_size, axis_size, jnp.int32)])
         count = jnp.count_nonzero(active).astype(jnp.int32)
+        if _CHUNK_RECORDERS:
+            first = jax.tree_util.tree_leaves(fallback)[0]
+            jax.debug.callback(functools.partial(_CHUNK_RECORDERS[-1], _caller_site(),
+                                                 (first.dtype.name, tuple(first.shape))), (count + chunk - 1) // chunk)
 
         def run_chunk(index, result):
             slots = lax.dynamic_slice_in_dim(order, index * chunk, chunk)

@@ -99,3 +99,36 @@ def test_a_profile_counts_kernels_run_from_a_gpu_command_buffer_and_leaves_loops
     with gzip.open(path, "wt") as handle:
         json.dump({"traceEvents": events}, handle)
     assert operation_times(tmp_path) == {"command_buffer_12": 5.0, "loop_add_fusion.1": 3.0}
+
+
+def test_the_skips_chunk_loops_count_at_the_chunks_they_ran():
+    """``geodesic.recording_chunks`` reports how many chunks a skip ran; ``chunk_loop_trips`` hands them to the
+    loop of unknown trip count they belong to, so the traffic counts that loop as often as it ran."""
+    import collections
+    import dataclasses
+
+    import numpy as np
+
+    from benchmarks.traffic import chunk_loop_trips, traffic
+    from jaxcam import geodesic
+
+    free = np.ones((8, 12, 12), bool)
+    free[:, 5, 2:] = False
+    sources = np.zeros_like(free)
+    sources[:, 0, 0] = True
+    start = jax.vmap(geodesic.initial_cells)(free, sources)
+    unsettled = np.array([True, False, True, False, False, True, False, False])  # 3 of 8: 2 chunks of 2 run
+
+    def relax(distance, free, unsettled):
+        return geodesic.relax_unsettled_cells(distance, free, 1, unsettled)
+
+    records = collections.defaultdict(list)
+    relax_batch = jax.jit(jax.vmap(relax))
+    with geodesic.layout_override(dataclasses.replace(geodesic.backend_sweep_layout("cpu"), active_chunks=4)):
+        with geodesic.recording_chunks(lambda site, carry, chunks: records[(site, carry)].append(int(chunks))):
+            jax.block_until_ready(relax_batch(start, free, unsettled))
+        text = jax.jit(jax.vmap(relax)).lower(start, free, unsettled).compile().as_text()
+    assert list(records.values()) == [[2]]
+    trips, unmatched = chunk_loop_trips(text, records)
+    assert unmatched == 0 and list(trips.values()) == [2.0]
+    assert traffic(text, trips).total > traffic(text).total
