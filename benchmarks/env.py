@@ -35,6 +35,10 @@ planner's sweep round as XLA loops over blocks of lines, or as two Pallas kernel
 along its lines in one program (written for a GPU, where Triton compiles them; on a CPU Pallas interprets them,
 slowly).
 
+``--measured-chunks`` adds ``measured_traffic_per_env_step``: the skips' chunk loops (``geodesic.active_only``) have
+no trip count XLA knows, so ``traffic_per_env_step`` counts each once; this traces the rollout once more with
+``geodesic.recording_chunks`` and counts each loop at the mean chunks it ran over the ``--steps`` steps.
+
 ``--devices 1 2`` times the step on one device and with the envs spread over two, each device stepping its
 own share alone (``jaxcam.distributed.PerDeviceEnv``, as training and evaluation do with a mesh). On a CPU
 each core becomes a device only with ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` set before the
