@@ -140,7 +140,7 @@ def rollout_function(step, steps: int):
     return rollout
 
 
-def chunk_setting(active_chunks: int | None, sweep_kernel: str | None = None):
+def layout_setting(active_chunks: int | None, sweep_kernel: str | None = None):
     """(context manager, variant suffix): trace inside it with ``active_chunks`` and ``sweep_kernel`` in place of
     the backend's ``SweepLayout.active_chunks`` and ``sweep_kernel`` (None: the backend's, no suffix)."""
     changes, labels = {}, []
@@ -295,7 +295,7 @@ def main(argv=None):
                     for active_chunks, sweep_kernel in itertools.product(arguments.active_chunks or [None],
                                                                          arguments.sweep_kernels or [None]):
                         for devices in arguments.devices:
-                            setting, suffix = chunk_setting(active_chunks, sweep_kernel)
+                            setting, suffix = layout_setting(active_chunks, sweep_kernel)
                             with setting:  # the step is traced, compiled and timed inside it
                                 bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets,
                                           numpy_rate, arguments.bandwidth, suffix, devices,

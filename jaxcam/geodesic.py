@@ -590,10 +590,11 @@ def active_only(function, inactive, carried: int = 0):
         order = jnp.argsort(~active, stable=True).astype(jnp.int32)
         order = jnp.concatenate([order, jnp.full(chunk * chunks - axis_size, axis_size, jnp.int32)])
         count = jnp.count_nonzero(active).astype(jnp.int32)
+        chunks_run = (count + chunk - 1) // chunk  # those holding an active member
         if _CHUNK_RECORDERS:
             first = jax.tree_util.tree_leaves(fallback)[0]
             jax.debug.callback(functools.partial(_CHUNK_RECORDERS[-1], _caller_site(),
-                                                 (first.dtype.name, tuple(first.shape))), (count + chunk - 1) // chunk)
+                                                 (first.dtype.name, tuple(first.shape))), chunks_run)
 
         def run_chunk(index, result):
             slots = lax.dynamic_slice_in_dim(order, index * chunk, chunk)
@@ -603,7 +604,7 @@ def active_only(function, inactive, carried: int = 0):
             slots = jnp.where(valid, slots, axis_size)  # spare slots write nowhere
             return jax.tree_util.tree_map(lambda kept, value: kept.at[slots].set(value, mode="drop"), result, computed)
 
-        return lax.fori_loop(0, (count + chunk - 1) // chunk, run_chunk, fallback), everything_batched
+        return lax.fori_loop(0, chunks_run, run_chunk, fallback), everything_batched
 
     return one
 

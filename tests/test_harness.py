@@ -58,22 +58,22 @@ def test_the_command_carries_xlas_flags_when_they_were_set(tmp_path, monkeypatch
             "python -m ") in markdown.read_text()
 
 
-def test_chunk_setting_traces_the_step_in_the_named_chunks_and_labels_the_row():
-    from benchmarks.env import chunk_setting, main
+def test_layout_setting_traces_the_step_in_the_named_layout_and_labels_the_row():
+    from benchmarks.env import layout_setting, main
     from jaxcam import geodesic
 
     backend = geodesic.sweep_layout()
-    setting, suffix = chunk_setting(None)
+    setting, suffix = layout_setting(None)
     with setting:
         assert geodesic.sweep_layout() == backend and suffix == ""
-    setting, suffix = chunk_setting(0)
+    setting, suffix = layout_setting(0)
     with setting:
         assert geodesic.sweep_layout().active_chunks == 0
         assert geodesic.sweep_layout().batch_minor == backend.batch_minor  # the backend's other settings kept
     assert geodesic.sweep_layout() == backend  # restored after the row
     assert "nothing left out" in suffix and "active_chunks=0" in suffix
-    assert chunk_setting(4)[1] == ", skips in 4 chunks (active_chunks=4)"
-    setting, suffix = chunk_setting(None, "pallas")
+    assert layout_setting(4)[1] == ", skips in 4 chunks (active_chunks=4)"
+    setting, suffix = layout_setting(None, "pallas")
     with setting:
         assert geodesic.sweep_layout().sweep_kernel == "pallas" and not geodesic.sweep_layout().batch_minor
         assert geodesic.sweep_layout().active_chunks == backend.active_chunks
