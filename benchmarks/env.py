@@ -37,7 +37,8 @@ slowly).
 
 ``--measured-chunks`` adds ``measured_traffic_per_env_step``: the skips' chunk loops (``geodesic.active_only``) have
 no trip count XLA knows, so ``traffic_per_env_step`` counts each once; this traces the rollout once more with
-``geodesic.recording_chunks`` and counts each loop at the mean chunks it ran over the ``--steps`` steps.
+``geodesic.recording_chunks`` and counts each loop at the mean chunks it ran over the ``--steps`` steps; those
+means, per skip (its caller's line) and bucket (its carried array), go to ``benchmarks/results/chunks.md``.
 
 ``--devices 1 2`` times the step on one device and with the envs spread over two, each device stepping its
 own share alone (``jaxcam.distributed.PerDeviceEnv``, as training and evaluation do with a mesh). On a CPU
@@ -72,6 +73,8 @@ COLUMNS = ["benchmark", "variant", "num_envs", "grid", "num_buckets", "cells_per
            "us_per_env_step", "compile_seconds", "device_memory_mb", "speedup_vs_numpy", "bytes_per_env_step",
            "bandwidth_bound_steps_per_second", "traffic_per_env_step", "traffic_bound_steps_per_second",
            "measured_traffic_per_env_step"]
+# ``--measured-chunks``' second table (chunks.md): the mean chunks each skip's loop ran in the rollout.
+CHUNK_COLUMNS = ["benchmark", "variant", "num_envs", "caller", "carried", "calls", "mean_chunks", "chunks"]
 H100_BANDWIDTH = 3.35e12  # bytes/s of an H100 SXM's HBM3 (NVIDIA's data sheet)
 
 
@@ -175,7 +178,7 @@ def measured_chunks(rollout, arguments) -> dict:
 
 def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num_buckets: int = 1, numpy_rate=None,
               bandwidth: float = H100_BANDWIDTH, variant_suffix: str = "", devices: int = 1,
-              measure_chunks: bool = False):
+              measure_chunks: bool = False, chunk_writer=None):
     camera = rule_camera("heuristic", wrapped.agent_config, wrapped.config.core.world.heading_step_degrees)
     env, bucket_params = bucketed(wrapped, params, num_buckets, num_envs, devices)
     carry = initial_carry(env, camera, bucket_params, num_envs)
@@ -196,6 +199,11 @@ def bench_jax(writer, wrapped, params, num_envs: int, steps: int, grid: str, num
     if measure_chunks:  # the skips' loops at the chunks they ran in a rollout, not once each
         records = measured_chunks(rollout_function(step, steps), (bucket_params, carry, jax.random.PRNGKey(1)))
         trips, unmatched = chunk_loop_trips(step_text, records)
+        chunks = geodesic.sweep_layout().active_chunks
+        for (site, (dtype, shape)), counts in sorted(records.items()):
+            chunk_writer.add(benchmark="skip_chunks", variant=f"{agent_label(wrapped.agent_config)}{variant_suffix}",
+                             num_envs=num_envs, caller=site, carried=f"{dtype}{list(shape)}", calls=len(counts),
+                             mean_chunks=sum(counts) / len(counts), chunks=chunks)
         if unmatched:
             print(f"warning: {unmatched} loop(s) of unknown trip count not matched to a recorded chunk loop; "
                   "they count once")
@@ -279,6 +287,9 @@ def main(argv=None):
                      f"and {arguments.devices}")
     writer = ResultWriter("env", COLUMNS)
     writer.header()
+    chunk_writer = ResultWriter("chunks", CHUNK_COLUMNS) if arguments.measured_chunks else None
+    if chunk_writer is not None:
+        chunk_writer.header()
     agents, params = build(arguments.family, arguments.split, arguments.num_scenes or None, arguments.num_episodes,
                            arguments.planners)
     grid = "x".join(str(n) for n in params.scenes.shape) + f" {arguments.family}/{arguments.split}"
@@ -299,9 +310,11 @@ def main(argv=None):
                             with setting:  # the step is traced, compiled and timed inside it
                                 bench_jax(writer, agent, params, num_envs, arguments.steps, grid, num_buckets,
                                           numpy_rate, arguments.bandwidth, suffix, devices,
-                                          arguments.measured_chunks)
+                                          arguments.measured_chunks, chunk_writer)
     markdown, _ = writer.write()
     print(f"written to {markdown}")
+    if chunk_writer is not None:
+        print(f"written to {chunk_writer.write()[0]}")
 
 
 if __name__ == "__main__":
